@@ -98,8 +98,8 @@ MATERIALS: dict[str, Material] = {
             "Mulch", (0.55, 0.20, 0.14), (0.40, 0.14, 0.10), 0.12, 0.020,
             320.0, _deg(40), _deg(27), 100.0, 0.020, 0.050, 0.35, 0.20, _deg(45), 0.20,
         ),
-        # Rock 5-8 cm: grains as wide as the 8 cm scoop, strongly interlocking; captured as
-        # whole stones or not at all.
+        # Rock 5-8 cm: grains as wide as the 8 cm scoop, strongly interlocking (they jam the
+        # blade); counted as whole stones: most scoops push them aside, some catch one.
         Material(
             "Rock", (0.45, 0.44, 0.42), (0.58, 0.56, 0.52), 0.22, 0.065,
             1550.0, _deg(45), _deg(30), 0.0, 0.065, 0.080, 1.0, 0.0, _deg(42), 0.30,

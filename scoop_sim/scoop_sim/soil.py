@@ -13,8 +13,12 @@ Each step, given the scoop's pose, it
    friction and edge bearing (slicing along the blade), raised by grain interlocking for
    coarse angular grains (more where the blade meets rising ground: jamming) and by the
    hidden packing field.
+Material put down beside the cut (pushed aside, spilled) keeps its identity: it becomes the top
+layer of the cells it lands on (Terrain.deposit); nothing that lands on a cardboard sheet
+becomes sheet.
 When the bowl leaves the soil after penetrating, the scoop "ends": coarse grains are counted
-as whole grains (some roll off), compressible material is pressed, the soil relaxes.
+as whole grains (some roll off; a stone as wide as the scoop is caught whole now and then),
+compressible material is pressed, the soil relaxes.
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ _TAN_REPOSE = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NA
 CAPTURE_EFFICIENCY = 0.55
 HEAP_FACTOR = 0.3  # heaped volume over the opening relative to a full repose-angle gable
 _SCOOPABLE = np.array([MATERIALS[n].scoopable for n in MATERIAL_NAMES])
+# stones at least half as wide as the scoop: counted whole and not held back by jamming
+_STONE = _PROP["grain_size"] >= 0.5 * SCOOP_WIDTH
 SOIL_STIFFNESS = 2.0e4  # N/m, elastic range of the soil contact before it yields (mm scale)
 SOIL_DAMPING = 30.0  # N s/m, on the elastic part
 EDGE_THICKNESS = 0.003  # m, blade edge
@@ -92,7 +98,8 @@ class SoilState:
     window: tuple[slice, slice] | None = None  # grid region the scoop touched
     heap: float = 0.75  # 0..1, how well this scoop's load heaps
     inflow_noise: float = 1.0  # hidden grain arrangement: how readily grains enter this scoop
-    pushed: float = 0.0  # m^3 shoved aside by the blade, not yet put down beside the cut
+    pushed: np.ndarray = field(default_factory=lambda: np.zeros(N_MAT))  # m^3 per material shoved
+    # aside by the blade, not yet put down beside the cut
     lock: float = 0.0  # largest interlocking term of this scoop so far (jammed grains stay jammed)
 
 
@@ -144,9 +151,10 @@ class SoilModel:
         out["packing"] = float(t.packing[iy, ix])
         return out
 
-    def _deposit(self, at: np.ndarray, volume: float, exclude: np.ndarray | None, win) -> None:
-        """Put `volume` m^3 of spilled material on the cells around `at` (outside the footprint)."""
+    def _deposit(self, at: np.ndarray, volumes: np.ndarray, exclude: np.ndarray | None, win) -> None:
+        """Put `volumes` (N_MAT,) m^3 of material on the cells around `at` (outside the footprint)."""
         t = self.terrain
+        volume = float(volumes.sum())
         if volume <= 0.0:
             return
         if abs(at[0]) > t.size[0] / 2 or abs(at[1]) > t.size[1] / 2:
@@ -165,8 +173,7 @@ class SoilModel:
         n = int(mask.sum())
         if n == 0:
             return
-        sub = t.height[ys, xs]
-        sub[mask] = np.minimum(sub[mask] + volume / (n * t.cell_area), 0.2)
+        t.deposit((ys, xs), mask, volume / (n * t.cell_area), volumes)
 
     # ------------------------------------------------------------------ the step
     def step(self, p: np.ndarray, R: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +232,9 @@ class SoilModel:
         # loading them (jamming is hysteretic): the closing turn does not unjam them, so inflow
         # follows the strongest interlocking of this scoop so far.
         st.lock = max(st.lock, lock)
-        inflow = CAPTURE_EFFICIENCY * st.inflow_noise / (1.0 + st.lock)
+        # per material; a stone as wide as the opening is caught or pushed on its own (force
+        # chains need many grains across the opening), so jamming does not hold it back
+        inflow = CAPTURE_EFFICIENCY * st.inflow_noise / np.where(_STONE, 1.0, 1.0 + st.lock)
         iy0, ix0 = win[0].start, win[1].start
         cy, cx = np.nonzero(below)
         if cy.size:
@@ -234,21 +243,24 @@ class SoilModel:
             surf_mat = np.where(zhi <= t.interface[giy, gix] + 1e-4, t.lower[giy, gix], t.upper_a[giy, gix])
             ok = _SCOOPABLE[surf_mat]
             if ok.any():
+                # a scoopable top over an unscoopable lower layer (material lying on a sheet)
+                # is taken down to the sheet
+                zi = t.interface[giy, gix]
+                zlo = np.where(_SCOOPABLE[t.lower[giy, gix]], zlo, np.maximum(zlo, zi))
                 vols = t.material_volumes(giy[ok], gix[ok], zlo[ok], zhi[ok])
                 st.content += vols * inflow
-                H[cy[ok], cx[ok]] = zlo[ok]
-                pushed = float(vols.sum()) * (1.0 - inflow)
-                st.pushed += pushed
+                H[cy[ok], cx[ok]] = np.minimum(zlo[ok], zhi[ok])
+                st.pushed += vols * (1.0 - inflow)
         # 2. spill what the bowl cannot hold
         cap, rim = self.capacity(R, p, sealed=True)
         self._spill(cap, rim, foot, win)
         # 3. grains sliding next to the bowl, over the walls into it
-        if st.pushed > 0.0 and st.steps % 4 == 0:  # left to both flanks of the blade, as by a plough
+        if st.pushed.sum() > 0.0 and st.steps % 4 == 0:  # left to both flanks of the blade, as by a plough
             side = np.array([-heading[1], heading[0], 0.0]) * (bowl.W / 2 + 0.025)
             mid = p + R @ np.array([-0.3 * bowl.L, 0.0, 0.0])
             self._deposit(mid + side, 0.5 * st.pushed, foot, win)
             self._deposit(mid - side, 0.5 * st.pushed, foot, win)
-            st.pushed = 0.0
+            st.pushed[:] = 0.0
         if st.steps % 4 == 0:
             ring_ids = t.surface_material()[0][win][foot]
             sunk = t.relax(iterations=1, window=win, frozen=foot, sink_height=ztop)
@@ -258,7 +270,7 @@ class SoilModel:
                 into = sunk / (1.0 + st.lock)
                 ids, counts = np.unique(ring_ids, return_counts=True)
                 st.content[ids] += into * counts / counts.sum()
-                st.pushed += sunk - into
+                st.pushed[ids] += (sunk - into) * counts / counts.sum()
         # 4. resistive force
         hs_tip = float(self._seal(np.array(p[0]), np.array(p[1])))
         st.reached_depth = max(st.reached_depth, hs_tip - p[2])
@@ -321,19 +333,27 @@ class SoilModel:
         q = gamma * G * (0.5 * rise + fill)
         rho = min(max(abs(pitch), RAKE_MIN), math.radians(120))
         width = SCOOP_WIDTH + SIDE_WIDTH
-        f_cut = reece.cutting_force(width, d, rho, phi, delta, gamma, c, q)
-        f_cut *= (1.0 + lock) * mp["packing"]
+        f_free = reece.cutting_force(width, d, rho, phi, delta, gamma, c, q) * mp["packing"]
+        f_cut = f_free * (1.0 + lock)
         nq, nc = reece.bearing_factors(phi)
         bearing = (gamma * G * d * nq + c * nc) * mp["packing"]
         f_back = reece.cutting_force(
             width, min(d, bowl.LIP + bowl.WALL), math.pi / 2, phi, delta, gamma, c, 0.0
         )
         buried = _buried_length(d, pitch)
+        if st.anchor is None:
+            st.anchor = p.copy()
+        # how far the arm drives the blade forward into the bank ahead (1) rather than up or
+        # back out of its cut (0): the cosine between the imposed displacement and the heading
+        push = p - st.anchor
+        heading = R[:2, 0] / max(float(np.linalg.norm(R[:2, 0])), 1e-9)
+        ahead = float(push[:2] @ heading) / max(float(np.linalg.norm(push)), 1e-9)
+        into_bank = min(max(ahead / 0.3, 0.0), 1.0)
         caps_pos = np.array(  # strength against motion along +x, +y, +z of the tool
             [
                 math.tan(delta) * f_cut + SCOOP_WIDTH * EDGE_THICKNESS * bearing,
                 0.5 * f_cut,
-                self._inner_face_strength(f_cut, pitch, d, buried, mp, lock),
+                self._inner_face_strength(f_cut, f_free, into_bank, pitch, d, buried, mp, lock),
             ]
         )
         caps_neg = np.array(  # against motion along -x, -y, -z
@@ -345,8 +365,6 @@ class SoilModel:
         )
         # the soil's elastic range is tracked at the blade tip (a material point of the scoop);
         # the force acts at the centre of the buried part
-        if st.anchor is None:
-            st.anchor = p.copy()
         f_loc = R.T @ (SOIL_STIFFNESS * (st.anchor - p))
         clipped = np.clip(f_loc, -caps_pos, caps_neg)
         yielding = np.abs(clipped - f_loc) > 1e-9
@@ -363,25 +381,31 @@ class SoilModel:
 
     @staticmethod
     def _inner_face_strength(
-        f_cut: float, pitch: float, d: float, buried: float, mp: dict[str, float], lock: float
+        f_cut: float,
+        f_free: float,
+        into_bank: float,
+        pitch: float,
+        d: float,
+        buried: float,
+        mp: dict[str, float],
+        lock: float,
     ) -> float:
         """Strength (N) against motion along the opening's normal (+z of the tool).
 
         The inner face cuts only soil it faces. Soil above the bowl's footprint has been
         taken (capture, step 1 of the step), so what it can meet is the bank ahead of the
-        cutting edge, and only while the opening faces forward: at a pitch of at least the
-        cutting model's smallest rake angle it cuts that bank (``f_cut``). A closed scoop's
-        opening faces up (pitch near 0 or below, the end of the closing turn): moving along
-        its normal lifts it out of its own cut, past the bank beside the edge, and the soil
-        resists only by friction on the buried faces, the earth pressure at rest
-        (``1 - sin(phi)``) times the wall friction, raised by grains wedged between blade and
-        bank. Force chains of jammed grains resist the blade moving into the confined grains,
-        not away from them: a jammed scoop that the arm lifts out is not held. Between the two
-        the strengths blend with how far the opening faces the bank.
+        cutting edge, and only while the opening faces forward (a pitch of at least the
+        cutting model's smallest rake angle) and the arm drives the blade into that bank
+        (``into_bank`` 1; e.g. the closing turn, whose edge moves forward and up): then it
+        cuts the bank (``f_cut``, jammed grains included). A scoop that the arm lifts up or
+        pulls back out of its own cut (``into_bank`` 0), or whose opening faces up (closed),
+        slides past the bank beside the edge: the soil resists by friction on the buried faces,
+        the earth pressure at rest (``1 - sin(phi)``) times the wall friction, raised by grains
+        wedged between blade and bank, at most the unjammed cutting force ``f_free``. Force
+        chains of jammed grains resist the blade moving into the confined grains, not away
+        from them: a jammed scoop that the arm lifts out is not held. Between the regimes the
+        strengths blend.
         """
-        facing = math.sin(pitch) / math.sin(RAKE_MIN)
-        if facing >= 1.0:
-            return f_cut
         gamma, phi, delta, c = (
             mp["bulk_density"],
             mp["friction_angle"],
@@ -391,8 +415,8 @@ class SoilModel:
         k0 = 1.0 - math.sin(phi)
         area = (SCOOP_WIDTH + 2.0 * buried) * d  # the edge and the two side walls in the soil
         normal = (k0 * 0.5 * G * gamma * d + c) * area
-        slide = min(math.tan(delta) * normal * (1.0 + lock) * mp["packing"], f_cut)
-        facing = max(facing, 0.0)
+        slide = min(math.tan(delta) * normal * (1.0 + lock) * mp["packing"], f_free)
+        facing = min(max(math.sin(pitch) / math.sin(RAKE_MIN), 0.0), 1.0) * into_bank
         return facing * f_cut + (1.0 - facing) * slide
 
     def capacity(self, R: np.ndarray, p: np.ndarray, sealed: bool = False) -> tuple[float, np.ndarray]:
@@ -413,8 +437,8 @@ class SoilModel:
         st = self.state
         total = float(st.content.sum())
         if total > cap + 1e-9:
-            excess = total - cap
-            st.content *= cap / total
+            excess = st.content * (1.0 - cap / total)
+            st.content -= excess
             self._deposit(rim, excess, foot, win)
 
     def _spill_free(self, p, R, force, point, foot, win) -> tuple[np.ndarray, np.ndarray]:
@@ -454,7 +478,10 @@ class SoilModel:
         st = self.state
         st.in_scoop = False
         content = st.content
-        # coarse grains come as whole grains; the wider ones roll off the blade
+        # coarse grains come as whole grains; the wider ones roll off the blade. The bulk the
+        # bowl took in is counted in grains, a last part-grain as a grain from half of one; for
+        # stones (half the opening or wider) with the probability of its fraction: a stone larger
+        # than the bulk taken in is sometimes caught whole
         for mid in np.nonzero(content > 0)[0]:
             dmin, dmax = _PROP["grain_size"][mid], _PROP["grain_size_max"][mid]
             if dmin < 0.015:
@@ -463,7 +490,10 @@ class SoilModel:
             for _ in range(200):
                 g = float(self.rng.uniform(0.8 * dmin, dmax))
                 vg = math.pi / 6.0 * g**3 / 0.6  # bulk volume one grain occupies
-                if left < 0.5 * vg:
+                if _STONE[mid]:
+                    if left <= 0.0 or (left < vg and self.rng.random() >= left / vg):
+                        break
+                elif left < 0.5 * vg:
                     break
                 left -= vg
                 if g < SCOOP_WIDTH and self.rng.random() < 1.0 - (g / SCOOP_WIDTH) ** 2:

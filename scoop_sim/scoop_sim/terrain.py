@@ -227,6 +227,7 @@ class Terrain:
         self.tan_repose = np.zeros(shape)
         self.version = 0  # bumped on every change (renderers re-upload when it changes)
         self._tan_by_id = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NAMES])
+        self._flat_by_id = np.array([MATERIALS[n].flat for n in MATERIAL_NAMES])
 
     # ------------------------------------------------------------------ generation
     def generate(self, spec: TerrainSpec, seed: int) -> None:
@@ -371,6 +372,44 @@ class Terrain:
         """m^3 of material in the tray (height field integral)."""
         return float(self.height.sum() * self.cell_area)
 
+    def deposit(self, win: tuple[slice, slice], mask: np.ndarray, dh: float, volumes: np.ndarray) -> None:
+        """Put a layer dh (m) thick of material `volumes` on the cells `mask` (bool, the window's shape).
+
+        volumes: (len(MATERIAL_NAMES),) m^3 per material id of what is put down (its mix; only
+        the proportions count). Where the exposed material is one of the deposit's two main
+        materials the cell just grows (a buried lower layer grows with it); elsewhere the
+        deposit becomes the cell's top layer over what was exposed, which is then the cell's
+        lower material (a column keeps two layers: a lower layer that was buried under an
+        exposed top is merged into that top). Cells are capped at the tray's wall height:
+        what would rise above it falls out of the tray.
+        """
+        if dh <= 0.0 or not mask.any():
+            return
+        order = np.argsort(volumes)[::-1]
+        a, b = int(order[0]), int(order[1])
+        va, vb = float(volumes[a]), float(volumes[b])
+        frac = 1.0 if va + vb <= 0.0 or vb <= 0.0 else va / (va + vb)
+        if frac > 0.95:
+            b, frac = a, 1.0
+        h = self.height[win]
+        zi = self.interface[win]
+        low, ua, ub, uf = self.lower[win], self.upper_a[win], self.upper_b[win], self.upper_frac[win]
+        buried = h <= zi + 1e-4
+        ea = np.where(buried, low, ua)
+        eb = np.where(buried, low, ub)
+        same = mask & ((ea == a) | (eb == a))
+        new = mask & ~same
+        # the exposed material becomes the lower layer under the deposit
+        main = np.where(buried | (uf >= 0.5), ea, eb)
+        low[new] = main[new]
+        zi[new] = np.where(buried, np.minimum(zi, h), h)[new]  # a film on the lower layer stays a film
+        ua[new], ub[new], uf[new] = a, b, frac
+        self.tan_repose[win][new] = min(self._tan_by_id[a], self._tan_by_id[b])
+        grow_low = same & buried
+        h[mask] = np.minimum(h[mask] + dh, MAX_ELEVATION)
+        zi[grow_low] = h[grow_low]
+        self.version += 1
+
     # ------------------------------------------------------------------ relaxation
     def relax(
         self,
@@ -386,7 +425,9 @@ class Terrain:
         window's shape) marks cells that neither give nor take (the scoop's footprint); with
         `sink_height` (m, same shape) frozen cells take material that slides onto them above
         that height, which is removed from the terrain and returned (m^3) — the grains that
-        fall over the scoop's side walls into it. Returns the sunk volume.
+        fall over the scoop's side walls into it. Material that slides onto a flat sheet lies
+        on it as a top layer of its own material (a sheet is never buried in itself). Returns
+        the sunk volume.
         """
         win = window if window is not None else (slice(0, self.ny), slice(0, self.nx))
         h = self.height[win]
@@ -395,6 +436,8 @@ class Terrain:
         sunk = 0.0
         c = 0.2  # fraction of the excess moved per iteration (stable for 4 neighbours)
         give = np.ones(h.shape, dtype=bool) if frozen is None else ~frozen
+        sheets = bool((self._flat_by_id[self.lower[win]] | self._flat_by_id[self.upper_a[win]]).any())
+        on_top = self._above_sheet(win) if sheets else None
         for _ in range(iterations):
             hh = h if frozen is None else np.where(frozen, np.inf if sink_height is None else sink_height, h)
             delta = np.zeros_like(h)
@@ -405,6 +448,8 @@ class Terrain:
                 # from the lower-index cell to the higher-index one, and back
                 for src, dst in ((lo, hi), (hi, lo)):
                     flow = c * np.clip(h[src] - hh[dst] - d * tanr[src], 0.0, None) * give[src]
+                    if sheets:  # what lies on a sheet slides off it, the sheet stays
+                        flow = np.minimum(flow, 0.25 * on_top[src])
                     if not flow.any() or flow.max() < 2e-5:  # settled to well under 0.1 mm
                         continue
                     moved = True
@@ -413,12 +458,44 @@ class Terrain:
                         into = frozen[dst]
                         sunk += float(flow[into].sum())
                         flow = np.where(into, 0.0, flow)
+                    if sheets:
+                        self._cover_sheet(win, src, dst, flow)
                     delta[dst] += flow
             if not moved:
                 break
             h += delta
+            if sheets:  # cells just covered relax as their new top material
+                below = h <= self.interface[win] + 1e-4
+                tanr = np.where(below, self._tan_by_id[self.lower[win]], self.tan_repose[win])
+                on_top = self._above_sheet(win)
         self.version += 1
         return sunk * self.cell_area
+
+    def _above_sheet(self, win: tuple[slice, slice]) -> np.ndarray:
+        """m of material that can slide off each cell of the window: what lies on a sheet (inf: no sheet)."""
+        zi = self.interface[win]
+        return np.where(self._flat_by_id[self.lower[win]], np.maximum(self.height[win] - zi, 0.0), np.inf)
+
+    def _cover_sheet(self, win: tuple[slice, slice], src: tuple, dst: tuple, flow: np.ndarray) -> None:
+        """Sheet cells (window `win`) that receive `flow` from src now carry the source's exposed material."""
+        h, zi = self.height[win], self.interface[win]
+        ua, ub, uf, low = self.upper_a[win], self.upper_b[win], self.upper_frac[win], self.lower[win]
+        flat = self._flat_by_id
+        d_h, d_ua, d_ub, d_uf, d_low, d_zi = h[dst], ua[dst], ub[dst], uf[dst], low[dst], zi[dst]
+        d_buried = d_h <= d_zi
+        s_buried = h[src] <= zi[src] + 1e-4
+        src_a = np.where(s_buried, low[src], ua[src])
+        hit = (flow > 0.0) & np.where(d_buried, flat[d_low], flat[d_ua]) & ~flat[src_a]
+        if not hit.any():
+            return
+        src_b = np.where(s_buried, low[src], ub[src])
+        src_f = np.where(s_buried, 1.0, uf[src])
+        sheet_id = np.where(d_buried, d_low, d_ua)
+        d_low[hit] = sheet_id[hit]
+        d_zi[hit] = d_h[hit]
+        d_ua[hit], d_ub[hit], d_uf[hit] = src_a[hit], src_b[hit], src_f[hit]
+        tr = self.tan_repose[win][dst]
+        tr[hit] = np.minimum(self._tan_by_id[src_a[hit]], self._tan_by_id[src_b[hit]])
 
 
 def _limit_slopes(h: np.ndarray, tan_max: float, d: float) -> np.ndarray:

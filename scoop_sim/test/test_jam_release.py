@@ -72,7 +72,7 @@ def _stream(sim: ScoopSim, schedule: StreamSchedule, contact: tuple[float, float
     else:
         clock = StreamClock(schedule)
     measured, target, previous, settle = _measured(sim), schedule.target(0.0)[0], None, 0.0
-    while True:
+    for _ in range(int((schedule.duration + 30.0) / PERIOD)):  # a crawling clock fails, not hangs
         t = clock.advance(PERIOD, float(np.linalg.norm(measured[:3] - target[:3])))
         target, phase, _ = schedule.target(t)
         if contact is not None and not clock.at_gate:
@@ -101,6 +101,7 @@ def _stream(sim: ScoopSim, schedule: StreamSchedule, contact: tuple[float, float
             close = near and np.linalg.norm(turn.as_rotvec()) <= SETTLE_ANGLE
             if close or settle >= SETTLE_TIME:
                 return "done", phase, ""
+    return "abort", phase, f"the stream crawled: {t:.1f} of {schedule.duration:.1f} s after 30 s more"
 
 
 def _scoop_schedule(sim: ScoopSim, action: tuple[float, float, float, float]) -> StreamSchedule:

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from scoop_sim.errors import InvalidSpecError, UnknownCompositionError, UnknownMaterialError
-from scoop_sim.materials import MATERIAL_NAMES, MATERIALS, NOVEL_MATERIALS, TRAINING_MATERIALS, material
+from scoop_sim.materials import (
+    MATERIAL_NAMES,
+    MATERIALS,
+    NOVEL_MATERIALS,
+    TRAINING_MATERIALS,
+    material,
+    material_index,
+)
 from scoop_sim.terrain import COMPOSITIONS, MAX_ELEVATION, Terrain, TerrainSpec, random_spec
 
 
@@ -99,3 +106,33 @@ def test_same_seed_same_terrain_different_seed_different():
     c.generate(spec, 6)
     assert np.array_equal(a.height, b.height) and np.array_equal(a.packing, b.packing)
     assert not np.allclose(a.height, c.height)
+
+
+def _sand_and_sheet() -> Terrain:
+    """Sand on x < 0, a cardboard sheet on x > 0."""
+    t = Terrain()
+    t.generate(TerrainSpec("partition", ("Sand", "Cardboard Sheet"), features=(), base_height=0.06,
+                           partition_angle=0.0, partition_offset=0.0), 0)  # fmt: skip
+    return t
+
+
+def test_sand_put_down_on_a_cardboard_sheet_lies_on_it_as_sand():
+    t = _sand_and_sheet()
+    sheet, sand = material_index("Cardboard Sheet"), material_index("Sand")
+    iy, ix = t.index_of(0.2, 0.0)
+    h0 = float(t.height[iy, ix])
+    win = (slice(int(iy) - 10, int(iy) + 11), slice(int(ix) - 10, int(ix) + 11))
+    mask = np.zeros((21, 21), dtype=bool)
+    mask[10, 10] = True
+    volumes = np.zeros(len(MATERIAL_NAMES))
+    volumes[sand] = 1.0
+    before = t.total_volume()
+    t.deposit(win, mask, 0.03, volumes)  # a 3 cm pile of sand on one cell of the sheet
+    t.relax(iterations=2000, window=win)
+    assert t.total_volume() == pytest.approx(before + 0.03 * t.cell_area, rel=1e-9)
+    a, _, _ = t.surface_material()
+    covered = t.height[win] > h0 + 1e-4
+    assert covered.sum() > 1  # the pile spread (sand slides at its repose angle, not the sheet's)
+    assert np.all(a[win][covered] == sand) and np.all(t.lower[win][covered] == sheet)
+    assert np.allclose(t.interface[win][covered], h0)  # the sheet stays where it was, under the sand
+    assert t.height[win].max() < h0 + 0.03

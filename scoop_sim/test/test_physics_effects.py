@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from scoop_sim import bowl
+from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.soil import HEAP_FACTOR
 
 pytestmark = pytest.mark.slow
@@ -107,3 +108,41 @@ def test_volumes_stay_within_the_scoops_capacity_on_random_terrains(sim):
             assert 0.0 <= r.volume <= MAX_HELD
             assert r.volume_at_lift <= bowl.VOLUME + MAX_HELD
             assert sum(r.material_volumes) == pytest.approx(r.volume)
+
+
+def test_sand_pushed_onto_a_cardboard_sheet_stays_sand_and_the_sheet_stays_flat(sim):
+    # scoops along the border of a Sand | Cardboard Sheet partition leave sand beside the cut,
+    # some of it on the sheet; it must lie there as sand (it was the sheet, 1e5 Pa strong and
+    # never sliding, that held a full scoop lifted out beside it with more than 80 N)
+    spec = {"composition": "partition", "materials": ["Sand", "Cardboard Sheet"], "partition_angle": 0.0,
+            "partition_offset": 0.0, **FLAT}  # fmt: skip
+    sheet = MATERIAL_NAMES.index("Cardboard Sheet")
+    for s in SEEDS:
+        sim.reset(s, spec)
+        t = sim.terrain
+        level0 = float(t.height[t.upper_a == sheet].max())
+        results = [sim.execute(-0.045, y, math.pi / 2, 0.05, "hard") for y in (-0.15, -0.1)]
+        bare = t.upper_a == sheet
+        covered = (t.lower == sheet) & ~bare
+        level = np.concatenate([t.height[bare], t.interface[covered]])
+        assert np.abs(level - level0).max() < 1e-9  # the sheet is neither raised nor dug
+        assert (t.height[covered] > t.interface[covered] + 1e-4).sum() > 5  # sand lies on it
+        assert np.all(t.upper_a[covered] == MATERIAL_NAMES.index("Sand"))
+        assert all(r.volume > 20e-6 and "Cardboard Sheet" not in r.materials for r in results)
+        assert results[0].peak_force < 60.0
+
+
+def test_rock_stones_as_wide_as_the_scoop_are_caught_whole_now_and_then(sim):
+    # 5-8 cm stones: most scoops push them aside; some catch one whole stone (never a part)
+    rng = np.random.default_rng(3)
+    vols = []
+    for s in SEEDS:
+        sim.reset(s, {"composition": "single", "materials": ["Rock"], **FLAT})
+        for _ in range(12):
+            r = sim.execute(rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.integers(8) * math.pi / 4,
+                            rng.uniform(0.04, 0.08), int(rng.integers(2)))  # fmt: skip
+            vols.append(r.volume)
+    caught = [v for v in vols if v > 0.0]
+    smallest_stone = math.pi / 6 * (0.8 * MATERIALS["Rock"].grain_size) ** 3 / 0.6  # bulk of one stone
+    assert 2 <= len(caught) <= len(vols) // 2
+    assert min(caught) >= min(smallest_stone, bowl.LEVEL_CAPACITY) - 1e-9

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import time
 
 import numpy as np
 import pytest
@@ -78,6 +79,10 @@ def test_sim_node_serves_hardware_interface(graph, ros_node):
     assert pose0.header.frame_id == "base_link"
     p, o = pose0.pose.position, pose0.pose.orientation
     pub = ros_node.create_publisher(PoseStamped, "/cartesian_compliance_controller/target_frame", 10)
+    deadline = time.monotonic() + 30.0  # discovery: messages published before it are dropped
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert pub.get_subscription_count() >= 1, "the sim node never subscribed to target_frame"
     # bad targets are rejected and the node keeps running
     for msg in (
         _target(math.nan, 0.0, 0.3, (0.0, 0.0, 0.0, 1.0)),
