@@ -16,8 +16,9 @@ the scoop start still moving. The clock therefore
 - in contact phases always runs at the wall-clock rate: there the error is the compliance
   the scoop is meant to show (a soft scoop is deflected by the soil), not lag to wait out.
 
-``held`` says how long the clock has not advanced; the caller aborts when it exceeds its
-stall limit (the arm is blocked).
+``held`` says how long the clock has not advanced, or crawled at under ``CRAWL_RATE`` of the
+wall-clock rate (an arm held just short of ``stop_error`` inches its target forward and would
+otherwise never count as blocked); the caller aborts when it exceeds its stall limit.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ __all__ = ["CONTACT_PHASES", "FREE_PHASES", "StreamClock"]
 # ScoopTrajectory.PHASE_*: APPROACH = 0, PENETRATE..LIFT = 1..4, TO_MEASURE = 5.
 FREE_PHASES = frozenset({0, 5})
 CONTACT_PHASES = frozenset({1, 2, 3, 4})
+CRAWL_RATE = 0.05  # below this fraction of the wall-clock rate the clock counts as held
 
 
 @dataclass
@@ -49,7 +51,7 @@ class StreamClock:
         gate_timeout: s, longest hold at one contact gate.
         free_phases: phase labels of free-space motion.
         t: s, current schedule time (starts at 0).
-        held: s, how long the clock has not advanced.
+        held: s, how long the clock has not advanced (or crawled below CRAWL_RATE).
     """
 
     schedule: StreamSchedule
@@ -114,5 +116,5 @@ class StreamClock:
         if self._gates:
             t_new = min(t_new, self._gates[0])
         self.t = min(t_new, self.schedule.duration)
-        self.held = self.held + dt if rate == 0.0 else 0.0
+        self.held = self.held + dt if rate < CRAWL_RATE else 0.0
         return self.t

@@ -130,6 +130,17 @@ def test_clock_slows_and_stops_with_free_space_tracking_error() -> None:
     assert clock.held == 0.0
 
 
+def test_an_arm_pinned_just_short_of_stop_error_counts_as_held() -> None:
+    # the soil holds the arm 0.0799 m behind: the target inches forward at 0.25 % of the rate
+    clock = StreamClock(_free_then_contact(), slow_error=0.04, stop_error=0.08)
+    for _ in range(60):
+        clock.advance(0.1, 0.0799)
+    assert clock.t < 0.05
+    assert clock.held == pytest.approx(6.0)  # a stall limit of 5 s fires
+    clock.advance(0.1, 0.07)  # 25 % of the rate: moving again
+    assert clock.held == 0.0
+
+
 def test_clock_holds_at_the_contact_gate_until_the_arm_settles() -> None:
     clock = StreamClock(
         _free_then_contact(), slow_error=0.04, stop_error=0.08, gate_tolerance=0.01, gate_timeout=1.0
