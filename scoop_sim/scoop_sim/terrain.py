@@ -376,8 +376,8 @@ class Terrain:
         """Put a layer dh (m) thick of material `volumes` on the cells `mask` (bool, the window's shape).
 
         volumes: (len(MATERIAL_NAMES),) m^3 per material id of what is put down (its mix; only
-        the proportions count). Where the exposed material is one of the deposit's two main
-        materials the cell just grows (a buried lower layer grows with it); elsewhere the
+        the proportions count). Where the deposit's main material is exposed (one of the cell's
+        top materials) the cell just grows (a buried lower layer grows with it); elsewhere the
         deposit becomes the cell's top layer over what was exposed, which is then the cell's
         lower material (a column keeps two layers: a lower layer that was buried under an
         exposed top is merged into that top). Cells are capped at the tray's wall height:
