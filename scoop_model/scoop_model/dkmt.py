@@ -1,7 +1,7 @@
 """DKMT baseline (Fortuin et al. 2019; Rothfuss et al. 2021): the whole deep GP trained jointly.
 
 Feature extractor, deep mean, deep kernel and GP hyper-parameters minimise the aggregate
-per-task negative log marginal likelihood, one task per optimiser step (Adam, lr 1e-2),
+per-task negative log marginal likelihood, one task per optimiser step (Adam, ``TrainConfig.lr_dkmt``),
 with early stopping (patience 5) on the training loss and vertical-flip augmentation.
 """
 
@@ -40,7 +40,7 @@ def train_dkmt(
         )
         for t in tasks
     ]
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_kernel)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_dkmt)
     best, best_state, stale, history = float("inf"), None, 0, []
     bar = tqdm(range(cfg.max_epochs_kernel), desc="dkmt", disable=not cfg.progress, leave=False)
     for epoch in bar:
