@@ -78,6 +78,11 @@ class ScoopEvent:
         return float(self.material_volumes.sum())
 
 
+def _heading(R: np.ndarray) -> np.ndarray:
+    """Unit vector (2,) of the tool's x axis (the drag direction) in the tray plane."""
+    return R[:2, 0] / max(float(np.linalg.norm(R[:2, 0])), 1e-9)
+
+
 def _buried_length(d: float, pitch: float) -> float:
     """Length (m) of the bowl in the soil at depth d (m) and pitch (rad), at most the bowl's."""
     return min(bowl.L, d / max(math.sin(abs(pitch)), 0.3))
@@ -205,7 +210,7 @@ class SoilModel:
         zb = np.maximum(zplane + bowl.bottom_z(a) * R[2, 2], 0.0)
         ztop = zplane + bowl.WALL * R[2, 2]
         below = foot & (H > zb + 1e-5)
-        heading = R[:2, 0] / max(np.linalg.norm(R[:2, 0]), 1e-9)
+        heading = _heading(R)
         ahead = p[:2] + 0.01 * heading
         h_ahead = float(t.surface_height(ahead[0], ahead[1]))
         depth = h_ahead - p[2]
@@ -240,12 +245,12 @@ class SoilModel:
         if cy.size:
             giy, gix = cy + iy0, cx + ix0
             zlo, zhi = zb[cy, cx], H[cy, cx]
-            surf_mat = np.where(zhi <= t.interface[giy, gix] + 1e-4, t.lower[giy, gix], t.upper_a[giy, gix])
+            zi = t.interface[giy, gix]
+            surf_mat = np.where(zhi <= zi + 1e-4, t.lower[giy, gix], t.upper_a[giy, gix])
             ok = _SCOOPABLE[surf_mat]
             if ok.any():
                 # a scoopable top over an unscoopable lower layer (material lying on a sheet)
                 # is taken down to the sheet
-                zi = t.interface[giy, gix]
                 zlo = np.where(_SCOOPABLE[t.lower[giy, gix]], zlo, np.maximum(zlo, zi))
                 vols = t.material_volumes(giy[ok], gix[ok], zlo[ok], zhi[ok])
                 st.content += vols * inflow
@@ -262,7 +267,7 @@ class SoilModel:
             self._deposit(mid - side, 0.5 * st.pushed, foot, win)
             st.pushed[:] = 0.0
         if st.steps % 4 == 0:
-            ring_ids = t.surface_material()[0][win][foot]
+            ring_ids = t.surface_material(win)[0][foot]
             sunk = t.relax(iterations=1, window=win, frozen=foot, sink_height=ztop)
             if sunk > 0 and ring_ids.size:
                 # grains held in force chains around a jammed blade do not avalanche into the
@@ -301,7 +306,7 @@ class SoilModel:
         strength and keeps grains from flowing into the bowl (jamming).
         """
         mp = self._params_at(p)
-        heading = R[:2, 0] / max(np.linalg.norm(R[:2, 0]), 1e-9)
+        heading = _heading(R)
         s = np.linspace(0.01, 0.06, 6)
         hz = self.terrain.surface_height(p[0] + s * heading[0], p[1] + s * heading[1])
         rise = max(0.0, float(hz.max() - hz[0]))
@@ -346,8 +351,7 @@ class SoilModel:
         # how far the arm drives the blade forward into the bank ahead (1) rather than up or
         # back out of its cut (0): the cosine between the imposed displacement and the heading
         push = p - st.anchor
-        heading = R[:2, 0] / max(float(np.linalg.norm(R[:2, 0])), 1e-9)
-        ahead = float(push[:2] @ heading) / max(float(np.linalg.norm(push)), 1e-9)
+        ahead = float(push[:2] @ _heading(R)) / max(float(np.linalg.norm(push)), 1e-9)
         into_bank = min(max(ahead / 0.3, 0.0), 1.0)
         caps_pos = np.array(  # strength against motion along +x, +y, +z of the tool
             [

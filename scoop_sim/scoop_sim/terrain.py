@@ -339,12 +339,15 @@ class Terrain:
         iy = np.clip(np.rint((np.asarray(y) + self.size[1] / 2) / self.dy), 0, self.ny - 1).astype(int)
         return iy, ix
 
-    def surface_material(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exposed material ids (a, b) and fraction of a at every grid point, (ny, nx) each."""
-        below = self.height <= self.interface + 1e-4
-        a = np.where(below, self.lower, self.upper_a)
-        b = np.where(below, self.lower, self.upper_b)
-        frac = np.where(below, 1.0, self.upper_frac)
+    def surface_material(
+        self, window: tuple[slice, slice] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exposed material ids (a, b) and fraction of a at every grid point of `window` (all: (ny, nx))."""
+        w = window if window is not None else (slice(None), slice(None))
+        below = self.height[w] <= self.interface[w] + 1e-4
+        a = np.where(below, self.lower[w], self.upper_a[w])
+        b = np.where(below, self.lower[w], self.upper_b[w])
+        frac = np.where(below, 1.0, self.upper_frac[w])
         return a, b, frac
 
     def material_volumes(
@@ -363,10 +366,11 @@ class Terrain:
         out += np.bincount(self.upper_b[iy, ix], weights=v_up * (1 - f), minlength=n)
         return out
 
-    def exposed_tan_repose(self) -> np.ndarray:
-        """tan(angle of repose) of the exposed material at every grid point (ny, nx)."""
-        below = self.height <= self.interface + 1e-4
-        return np.where(below, self._tan_by_id[self.lower], self.tan_repose)
+    def exposed_tan_repose(self, window: tuple[slice, slice] | None = None) -> np.ndarray:
+        """tan(angle of repose) of the exposed material at every grid point of `window` (all: (ny, nx))."""
+        w = window if window is not None else (slice(None), slice(None))
+        below = self.height[w] <= self.interface[w] + 1e-4
+        return np.where(below, self._tan_by_id[self.lower[w]], self.tan_repose[w])
 
     def total_volume(self) -> float:
         """m^3 of material in the tray (height field integral)."""
@@ -395,8 +399,7 @@ class Terrain:
         zi = self.interface[win]
         low, ua, ub, uf = self.lower[win], self.upper_a[win], self.upper_b[win], self.upper_frac[win]
         buried = h <= zi + 1e-4
-        ea = np.where(buried, low, ua)
-        eb = np.where(buried, low, ub)
+        ea, eb, _ = self.surface_material(win)
         same = mask & ((ea == a) | (eb == a))
         new = mask & ~same
         # the exposed material becomes the lower layer under the deposit
@@ -431,8 +434,7 @@ class Terrain:
         """
         win = window if window is not None else (slice(0, self.ny), slice(0, self.nx))
         h = self.height[win]
-        below = h <= self.interface[win] + 1e-4
-        tanr = np.where(below, self._tan_by_id[self.lower[win]], self.tan_repose[win])
+        tanr = self.exposed_tan_repose(win)
         sunk = 0.0
         c = 0.2  # fraction of the excess moved per iteration (stable for 4 neighbours)
         give = np.ones(h.shape, dtype=bool) if frozen is None else ~frozen
@@ -465,8 +467,7 @@ class Terrain:
                 break
             h += delta
             if sheets:  # cells just covered relax as their new top material
-                below = h <= self.interface[win] + 1e-4
-                tanr = np.where(below, self._tan_by_id[self.lower[win]], self.tan_repose[win])
+                tanr = self.exposed_tan_repose(win)
                 on_top = self._above_sheet(win)
         self.version += 1
         return sunk * self.cell_area
