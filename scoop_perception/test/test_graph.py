@@ -193,6 +193,8 @@ def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
     )
     capture = wait_for_service(ros_node, CaptureObservation, "/scoop_capture/capture", 60)
     camera.wait_subscribed()
-    reply = call(capture, CaptureObservation.Request(timeout=2.0))
-    assert reply.error_code == CaptureObservation.Response.MISSING_CAMERA_INFO
+    # The timeout covers the first image pair under load (CI runs two test workers); the
+    # node then waits what is left of it for a camera_info that never comes.
+    reply = call(capture, CaptureObservation.Request(timeout=10.0))
+    assert reply.error_code == CaptureObservation.Response.MISSING_CAMERA_INFO, reply.error_msg
     assert "/nobody/camera_info" in reply.error_msg
