@@ -1,8 +1,41 @@
-"""Training hyper-parameters (the paper's values as defaults)."""
+"""Training hyper-parameters (the paper's values as defaults), validated on construction."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
+
+from scoop_model.errors import ModelError
+
+# Valid ranges: (low, high, low is included). Learning rates and the validation fraction are
+# floats, everything else a whole number; high is always included.
+FLOAT_RANGES = {
+    "lr_mean": (0.0, 1.0, False),
+    "lr_kernel": (0.0, 1.0, False),
+    "lr_dkmt": (0.0, 1.0, False),
+    "lr_cnp": (0.0, 1.0, False),
+    "val_fraction": (0.0, 0.5, False),
+}
+INT_RANGES = {
+    "seed": (0, 2**32 - 1, True),
+    "patience": (1, 1000, True),
+    "max_epochs_mean": (1, 100000, True),
+    "max_epochs_kernel": (1, 100000, True),
+    "max_epochs_cnp": (1, 100000, True),
+    "batch_size": (1, 1 << 20, True),
+    "folds": (1, 100, True),
+    "cnp_support": (1, 1000, True),
+    "cnp_val_tasks": (1, 1000, True),
+}
+
+
+def valid_range(name: str) -> str:
+    """The valid range of a numeric field as text, e.g. ``(0, 1]`` or ``1..1000``."""
+    if name in FLOAT_RANGES:
+        low, high, closed = FLOAT_RANGES[name]
+        return f"{'[' if closed else '('}{low:g}, {high:g}]"
+    low, high, _ = INT_RANGES[name]
+    return f"{low}..{high}"
 
 
 @dataclass
@@ -16,6 +49,9 @@ class TrainConfig:
     ours too: at 1e-2 its joint training diverges on the simulated databases (the training NLL
     rises after 3 epochs and early stopping ends at 1.30-1.36, the posterior stays at the prior:
     no adaptation), at 1e-3 it reaches 0.90 in 60 epochs (seed 2, sim 8c22542 database).
+
+    Raises ModelError naming the field and its valid range (``FLOAT_RANGES``, ``INT_RANGES``)
+    when a value is out of range or of the wrong kind.
     """
 
     seed: int = 0
@@ -33,6 +69,28 @@ class TrainConfig:
     cnp_support: int = 5
     cnp_val_tasks: int = 6
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        problems = []
+        for name, (low, high, closed) in FLOAT_RANGES.items():
+            value = getattr(self, name)
+            ok = (
+                isinstance(value, (int, float))
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+                and (value >= low if closed else value > low)
+                and value <= high
+            )
+            if not ok:
+                problems.append(f"{name} must be a number in {valid_range(name)}, got {value!r}")
+        for name, (low, high, _) in INT_RANGES.items():
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):
+                problems.append(f"{name} must be a whole number in {valid_range(name)}, got {value!r}")
+        if not isinstance(self.progress, bool):
+            problems.append(f"progress must be True or False, got {self.progress!r}")
+        if problems:
+            raise ModelError("invalid training configuration: " + "; ".join(problems))
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -18,7 +18,7 @@ import torch
 
 from scoop_model.cnp import train_cnp
 from scoop_model.codega import train_codega
-from scoop_model.config import TrainConfig
+from scoop_model.config import TrainConfig, valid_range
 from scoop_model.dataset import load_tasks, spec_from_json, spec_to_json
 from scoop_model.dkmt import train_dkmt
 from scoop_model.errors import ModelError
@@ -26,6 +26,7 @@ from scoop_model.features import Architecture, InputScaling
 from scoop_model.model_io import METHODS, save_model
 from scoop_model.nonadaptive import train_mean_only
 from scoop_model.tasks import Task, concat
+from scoop_perception.errors import PerceptionError
 from scoop_perception.patches import PatchSpec
 
 TRAINERS = {"codega": train_codega, "dkmt": train_dkmt, "cnp": train_cnp, "mean": train_mean_only}
@@ -72,12 +73,27 @@ def parser() -> argparse.ArgumentParser:
         "--data", required=True, help="offline database: Parquet file/directory or Arrow directory"
     )
     ap.add_argument("--out", required=True, help="output model path (without suffix)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--folds", type=int, default=TrainConfig.folds, help="CoDeGa material folds K")
-    ap.add_argument("--max-epochs-mean", type=int, default=TrainConfig.max_epochs_mean)
-    ap.add_argument("--max-epochs-kernel", type=int, default=TrainConfig.max_epochs_kernel)
-    ap.add_argument("--max-epochs-cnp", type=int, default=TrainConfig.max_epochs_cnp)
-    ap.add_argument("--batch-size", type=int, default=TrainConfig.batch_size)
+    hyper = {
+        "seed": (int, "training seed (initialisation, folds, splits, batches)"),
+        "folds": (int, "CoDeGa material folds K"),
+        "lr_mean": (float, "Adam lr of the feature extractor + deep mean (paper 5e-3)"),
+        "lr_kernel": (float, "Adam lr of CoDeGa's deep kernel (paper 1e-2)"),
+        "lr_dkmt": (float, "Adam lr of DKMT's joint training (paper 1e-2, diverges here; see README)"),
+        "lr_cnp": (float, "Adam lr of the CNP"),
+        "patience": (int, "early-stopping patience in epochs (paper 5)"),
+        "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
+        "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
+        "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
+        "max_epochs_cnp": (int, "epoch cap of the CNP"),
+        "batch_size": (int, "deep mean minibatch size"),
+    }
+    for name, (kind, text) in hyper.items():
+        ap.add_argument(
+            "--" + name.replace("_", "-"),
+            type=kind,
+            default=getattr(TrainConfig, name),
+            help=f"{text}; {valid_range(name)}; default %(default)s",
+        )
     ap.add_argument(
         "--patch-spec", default="", help="JSON of scoop_perception PatchSpec fields (default: PatchSpec())"
     )
@@ -90,19 +106,32 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    ap = parser()
+    args = ap.parse_args(argv)
+    if args.threads < 1:
+        ap.error(f"--threads must be at least 1, got {args.threads}")
     torch.set_num_threads(args.threads)
-    spec = spec_from_json(json.loads(args.patch_spec)) if args.patch_spec else PatchSpec()
-    cfg = TrainConfig(
-        seed=args.seed,
-        folds=args.folds,
-        max_epochs_mean=args.max_epochs_mean,
-        max_epochs_kernel=args.max_epochs_kernel,
-        max_epochs_cnp=args.max_epochs_cnp,
-        batch_size=args.batch_size,
-        progress=not args.no_progress,
-    )
     try:
+        spec = spec_from_json(json.loads(args.patch_spec)) if args.patch_spec else PatchSpec()
+    except (ValueError, TypeError, AttributeError, PerceptionError) as exc:
+        print(f"scoop_train: --patch-spec must be a JSON object of PatchSpec fields: {exc}", file=sys.stderr)
+        return 2
+    try:
+        cfg = TrainConfig(
+            seed=args.seed,
+            folds=args.folds,
+            lr_mean=args.lr_mean,
+            lr_kernel=args.lr_kernel,
+            lr_dkmt=args.lr_dkmt,
+            lr_cnp=args.lr_cnp,
+            patience=args.patience,
+            val_fraction=args.val_fraction,
+            max_epochs_mean=args.max_epochs_mean,
+            max_epochs_kernel=args.max_epochs_kernel,
+            max_epochs_cnp=args.max_epochs_cnp,
+            batch_size=args.batch_size,
+            progress=not args.no_progress,
+        )
         t0 = time.perf_counter()
         tasks = load_tasks(args.data, spec, volume_unit=args.volume_unit, progress=cfg.progress)
         t_load = time.perf_counter() - t0
