@@ -9,7 +9,6 @@ patience 5 on the loss of 6 held-out validation tasks. At 0-shot r = 0.
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -19,6 +18,7 @@ from tqdm import tqdm
 
 from scoop_model.augment import vertical_flip
 from scoop_model.config import TrainConfig
+from scoop_model.early_stopping import EarlyStopping
 from scoop_model.errors import ModelError
 from scoop_model.features import Architecture, FeatureExtractor, InputScaling, action_inputs, mlp
 from scoop_model.mean_fit import normalise_volume
@@ -114,7 +114,8 @@ def train_cnp(
     train = [data[i] for i in order[cfg.cnp_val_tasks :]]
     val_splits = [rng.permutation(len(v[2])) for v in val]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_cnp)
-    best, best_state, stale, history = float("inf"), None, 0, []
+    stopper = EarlyStopping(cfg.patience, 1e-4, model.state_dict, model.load_state_dict)
+    history = []
     k = cfg.cnp_support
     bar = tqdm(range(cfg.max_epochs_cnp), desc="cnp", disable=not cfg.progress, leave=False)
     for epoch in bar:
@@ -140,14 +141,8 @@ def train_cnp(
             )
         history.append({"epoch": epoch, "train_nll": total / len(train), "val_nll": v_loss})
         bar.set_postfix(train=f"{total / len(train):.3f}", val=f"{v_loss:.3f}")
-        if v_loss < best - 1e-4:
-            best, stale = v_loss, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            stale += 1
-            if stale >= cfg.patience:
-                break
-    if best_state is not None:
-        model.load_state_dict(best_state)
+        if stopper.step(v_loss):
+            break
+    stopper.restore()
     model.eval()
-    return model, {"history": history, "best_val_nll": best, "epochs": len(history)}
+    return model, {"history": history, "best_val_nll": stopper.best, "epochs": len(history)}

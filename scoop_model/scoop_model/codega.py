@@ -15,7 +15,6 @@ the same kind at deployment.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from tqdm import tqdm
 
 from scoop_model.config import TrainConfig
 from scoop_model.deep_gp import DeepGP
+from scoop_model.early_stopping import EarlyStopping
 from scoop_model.errors import ModelError
 from scoop_model.features import Architecture, InputScaling, action_inputs
 from scoop_model.mean_fit import fit_mean, normalise_volume, predict_mean
@@ -97,7 +97,15 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
     rng = np.random.default_rng(cfg.seed + 1)
     params = list(model.kernel_head.parameters()) + list(model.gp.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr_kernel)
-    best, best_state, stale = float("inf"), None, 0
+
+    def state() -> dict:
+        return {"head": model.kernel_head.state_dict(), "gp": model.gp.state_dict()}
+
+    def load(kept: dict) -> None:
+        model.kernel_head.load_state_dict(kept["head"])
+        model.gp.load_state_dict(kept["gp"])
+
+    stopper = EarlyStopping(cfg.patience, 1e-4, state, load)
     history = []
     bar = tqdm(range(cfg.max_epochs_kernel), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:
@@ -115,18 +123,11 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
         mean_loss = total / len(residuals)
         history.append({"epoch": epoch, "train_nll": mean_loss})
         bar.set_postfix(nll=f"{mean_loss:.3f}")
-        if mean_loss < best - 1e-4:
-            best, stale = mean_loss, 0
-            best_state = copy.deepcopy({"head": model.kernel_head.state_dict(), "gp": model.gp.state_dict()})
-        else:
-            stale += 1
-            if stale >= cfg.patience:
-                break
-    if best_state is not None:
-        model.kernel_head.load_state_dict(best_state["head"])
-        model.gp.load_state_dict(best_state["gp"])
+        if stopper.step(mean_loss):
+            break
+    stopper.restore()
     model.eval()
-    return {"history": history, "best_train_nll": best, "epochs": len(history)}
+    return {"history": history, "best_train_nll": stopper.best, "epochs": len(history)}
 
 
 def new_model(arch: Architecture, scaling: InputScaling, seed: int) -> DeepGP:

@@ -7,8 +7,6 @@ with early stopping (patience 5) on the training loss and vertical-flip augmenta
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -16,6 +14,7 @@ from tqdm import tqdm
 from scoop_model.augment import vertical_flip
 from scoop_model.config import TrainConfig
 from scoop_model.deep_gp import DeepGP
+from scoop_model.early_stopping import EarlyStopping
 from scoop_model.errors import ModelError
 from scoop_model.features import Architecture, InputScaling, action_inputs
 from scoop_model.mean_fit import normalise_volume
@@ -41,7 +40,8 @@ def train_dkmt(
         for t in tasks
     ]
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr_dkmt)
-    best, best_state, stale, history = float("inf"), None, 0, []
+    stopper = EarlyStopping(cfg.patience, 1e-4, model.state_dict, model.load_state_dict)
+    history = []
     bar = tqdm(range(cfg.max_epochs_kernel), desc="dkmt", disable=not cfg.progress, leave=False)
     for epoch in bar:
         model.train()
@@ -58,14 +58,8 @@ def train_dkmt(
         mean_loss = total / len(data)
         history.append({"epoch": epoch, "train_nll": mean_loss})
         bar.set_postfix(nll=f"{mean_loss:.3f}")
-        if mean_loss < best - 1e-4:
-            best, stale = mean_loss, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            stale += 1
-            if stale >= cfg.patience:
-                break
-    if best_state is not None:
-        model.load_state_dict(best_state)
+        if stopper.step(mean_loss):
+            break
+    stopper.restore()
     model.eval()
-    return model, {"history": history, "best_train_nll": best, "epochs": len(history)}
+    return model, {"history": history, "best_train_nll": stopper.best, "epochs": len(history)}

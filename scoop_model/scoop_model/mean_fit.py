@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import torch
 from torch import nn
@@ -11,6 +9,7 @@ from tqdm import tqdm
 
 from scoop_model.augment import augment_mean
 from scoop_model.config import TrainConfig
+from scoop_model.early_stopping import EarlyStopping
 from scoop_model.features import InputScaling, action_inputs
 from scoop_model.tasks import Task, concat
 
@@ -56,7 +55,7 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
     y = normalise_volume(vol, model.scaling)
     params = list(model.extractor.parameters()) + list(model.mean_head.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr_mean)
-    best, best_state, stale = float("inf"), None, 0
+    stopper = EarlyStopping(cfg.patience, 1e-6, model.state_dict, model.load_state_dict)
     history: list[dict] = []
     bar = tqdm(range(cfg.max_epochs_mean), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:
@@ -78,14 +77,8 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
             val = float(torch.mean((model.mean(model.encode(x[vi]), a[vi]) - y[vi]) ** 2))
         history.append({"epoch": epoch, "train_mse": total / len(order), "val_mse": val})
         bar.set_postfix(train=f"{total / len(order):.3f}", val=f"{val:.3f}")
-        if val < best - 1e-6:
-            best, stale = val, 0
-            best_state = copy.deepcopy({k: v for k, v in model.state_dict().items()})
-        else:
-            stale += 1
-            if stale >= cfg.patience:
-                break
-    if best_state is not None:
-        model.load_state_dict(best_state)
+        if stopper.step(val):
+            break
+    stopper.restore()
     model.eval()
-    return {"history": history, "best_val_mse": best, "epochs": len(history)}
+    return {"history": history, "best_val_mse": stopper.best, "epochs": len(history)}
