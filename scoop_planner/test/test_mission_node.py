@@ -210,7 +210,7 @@ def test_cancel_stops_the_mission(graph, ros_node, tmp_path):
     start_mission_node(graph, tmp_path)
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=30)
     handle = send_goal(client, goal("m-cancel", budget=20))
-    time.sleep(2.5)
+    wait_until(lambda: fake.executed >= 1, 30)  # mid-mission: one scoop done, more to come
     handle.cancel_goal_async()
     res = get_result(handle, timeout=30)
     assert res.result.error_code == CollectSample.Result.CANCELED
