@@ -5,8 +5,7 @@ The geometry is the deployed planner's: the key poses of
 190 deg about the flange pivot 0.16 m behind the cutting edge, lift 0.02 m) interpolated by
 :func:`scoop_planner.scoop_path.interpolate_segment`, so data collected with
 ``ScoopSim.execute`` sees the same scoop as the deployed graph. The timing follows the planner's
-Cartesian speed caps (``scoop_planner.trajectory.PlannerConfig`` defaults, checked by the
-tests): every segment starts and ends at rest, its cutting edge moving at most
+Cartesian speed caps (read from ``scoop_planner.trajectory.PlannerConfig``'s defaults): every segment starts and ends at rest, its cutting edge moving at most
 ``SCOOP_SPEED`` in the soil (penetrate, drag, lift), ``CLOSING_EDGE_SPEED`` and
 ``CLOSING_ANGULAR_SPEED`` on the closing turn and ``APPROACH_SPEED`` on the descent; speeds ramp
 up and down smoothly over ``RAMP_TIME``. After the lift the scoop rises straight up, clear of
@@ -37,6 +36,7 @@ from scoop_planner.scoop_path import (
     scoop_waypoints,
 )
 from scoop_planner.scoop_path import scoop_orientation as _scoop_orientation
+from scoop_planner.trajectory import PlannerConfig
 
 __all__ = [
     "ATTACK_ANGLE",
@@ -54,12 +54,13 @@ __all__ = [
     "tool_rotation",
 ]
 
-SCOOP_SPEED = 0.1  # m/s, cutting edge in the terrain (planner: scoop_speed)
-CLOSING_EDGE_SPEED = 0.15  # m/s, cutting edge on the closing turn (planner: closing_edge_speed)
-CLOSING_ANGULAR_SPEED = 1.0  # rad/s, the closing turn (planner: scoop_angular_speed)
-APPROACH_SPEED = 0.25  # m/s, the descent onto the surface (planner: approach_speed)
-TRANSFER_SPEED = 0.5  # m/s, moves above the terrain (planner: transfer_speed)
-CLEARANCE = 0.05  # m above the tray walls after the scoop (planner: clearance)
+_PLANNER = PlannerConfig()  # the deployed planner's defaults: the same speeds here
+SCOOP_SPEED = _PLANNER.scoop_speed  # m/s, cutting edge in the terrain
+CLOSING_EDGE_SPEED = _PLANNER.closing_edge_speed  # m/s, cutting edge on the closing turn
+CLOSING_ANGULAR_SPEED = _PLANNER.scoop_angular_speed  # rad/s, the closing turn
+APPROACH_SPEED = _PLANNER.approach_speed  # m/s, the descent onto the surface
+TRANSFER_SPEED = _PLANNER.transfer_speed  # m/s, moves above the terrain
+CLEARANCE = _PLANNER.clearance  # m above the tray walls after the scoop
 RAMP_TIME = 0.1  # s, smooth speed-up and slow-down of every segment (rest to rest)
 SAMPLE_PERIOD = 0.02  # s between the trajectory's waypoints
 

@@ -8,18 +8,7 @@ import numpy as np
 import pytest
 
 from scoop_planner.scoop_path import CLOSING_PIVOT, scoop_waypoints
-from scoop_planner.trajectory import PlannerConfig
 from scoop_sim import trajectory as tr
-
-
-def test_speeds_are_the_planners():
-    c = PlannerConfig()
-    assert tr.SCOOP_SPEED == c.scoop_speed
-    assert tr.CLOSING_EDGE_SPEED == c.closing_edge_speed
-    assert tr.CLOSING_ANGULAR_SPEED == c.scoop_angular_speed
-    assert tr.APPROACH_SPEED == c.approach_speed
-    assert tr.TRANSFER_SPEED == c.transfer_speed
-    assert tr.CLEARANCE == c.clearance
 
 
 @pytest.mark.parametrize(("yaw", "depth"), [(0.0, 0.05), (3 * math.pi / 4, 0.03), (-math.pi / 2, 0.08)])
