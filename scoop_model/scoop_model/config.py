@@ -7,34 +7,34 @@ from dataclasses import asdict, dataclass
 
 from scoop_model.errors import ModelError
 
-# Valid ranges: (low, high, low is included). Learning rates and the validation fraction are
-# floats, everything else a whole number; high is always included.
+# Valid ranges (low, high). Learning rates and the validation fraction are floats in
+# (low, high]; everything else is a whole number in low..high.
 FLOAT_RANGES = {
-    "lr_mean": (0.0, 1.0, False),
-    "lr_kernel": (0.0, 1.0, False),
-    "lr_dkmt": (0.0, 1.0, False),
-    "lr_cnp": (0.0, 1.0, False),
-    "val_fraction": (0.0, 0.5, False),
+    "lr_mean": (0.0, 1.0),
+    "lr_kernel": (0.0, 1.0),
+    "lr_dkmt": (0.0, 1.0),
+    "lr_cnp": (0.0, 1.0),
+    "val_fraction": (0.0, 0.5),
 }
 INT_RANGES = {
-    "seed": (0, 2**32 - 1, True),
-    "patience": (1, 1000, True),
-    "max_epochs_mean": (1, 100000, True),
-    "max_epochs_kernel": (1, 100000, True),
-    "max_epochs_cnp": (1, 100000, True),
-    "batch_size": (1, 1 << 20, True),
-    "folds": (1, 100, True),
-    "cnp_support": (1, 1000, True),
-    "cnp_val_tasks": (1, 1000, True),
+    "seed": (0, 2**32 - 1),
+    "patience": (1, 1000),
+    "max_epochs_mean": (1, 100000),
+    "max_epochs_kernel": (1, 100000),
+    "max_epochs_cnp": (1, 100000),
+    "batch_size": (1, 1 << 20),
+    "folds": (1, 100),
+    "cnp_support": (1, 1000),
+    "cnp_val_tasks": (1, 1000),
 }
 
 
 def valid_range(name: str) -> str:
     """The valid range of a numeric field as text, e.g. ``(0, 1]`` or ``1..1000``."""
     if name in FLOAT_RANGES:
-        low, high, closed = FLOAT_RANGES[name]
-        return f"{'[' if closed else '('}{low:g}, {high:g}]"
-    low, high, _ = INT_RANGES[name]
+        low, high = FLOAT_RANGES[name]
+        return f"({low:g}, {high:g}]"
+    low, high = INT_RANGES[name]
     return f"{low}..{high}"
 
 
@@ -72,18 +72,17 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         problems = []
-        for name, (low, high, closed) in FLOAT_RANGES.items():
+        for name, (low, high) in FLOAT_RANGES.items():
             value = getattr(self, name)
             ok = (
                 isinstance(value, (int, float))
                 and not isinstance(value, bool)
                 and math.isfinite(value)
-                and (value >= low if closed else value > low)
-                and value <= high
+                and low < value <= high
             )
             if not ok:
                 problems.append(f"{name} must be a number in {valid_range(name)}, got {value!r}")
-        for name, (low, high, _) in INT_RANGES.items():
+        for name, (low, high) in INT_RANGES.items():
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):
                 problems.append(f"{name} must be a whole number in {valid_range(name)}, got {value!r}")

@@ -32,6 +32,23 @@ from scoop_perception.patches import PatchSpec
 TRAINERS = {"codega": train_codega, "dkmt": train_dkmt, "cnp": train_cnp, "mean": train_mean_only}
 
 
+# TrainConfig fields set from the command line: (type, help text).
+HYPER_PARAMETERS = {
+    "seed": (int, "training seed (initialisation, folds, splits, batches)"),
+    "folds": (int, "CoDeGa material folds K"),
+    "lr_mean": (float, "Adam lr of the feature extractor + deep mean (paper 5e-3)"),
+    "lr_kernel": (float, "Adam lr of CoDeGa's deep kernel (paper 1e-2)"),
+    "lr_dkmt": (float, "Adam lr of DKMT's joint training (paper 1e-2, diverges here; see README)"),
+    "lr_cnp": (float, "Adam lr of the CNP"),
+    "patience": (int, "early-stopping patience in epochs (paper 5)"),
+    "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
+    "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
+    "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
+    "max_epochs_cnp": (int, "epoch cap of the CNP"),
+    "batch_size": (int, "deep mean minibatch size"),
+}
+
+
 def scaling_for(tasks: list[Task]) -> InputScaling:
     """Input scaling with the volume standardisation of the training data."""
     vol = concat(tasks)[3]
@@ -73,21 +90,7 @@ def parser() -> argparse.ArgumentParser:
         "--data", required=True, help="offline database: Parquet file/directory or Arrow directory"
     )
     ap.add_argument("--out", required=True, help="output model path (without suffix)")
-    hyper = {
-        "seed": (int, "training seed (initialisation, folds, splits, batches)"),
-        "folds": (int, "CoDeGa material folds K"),
-        "lr_mean": (float, "Adam lr of the feature extractor + deep mean (paper 5e-3)"),
-        "lr_kernel": (float, "Adam lr of CoDeGa's deep kernel (paper 1e-2)"),
-        "lr_dkmt": (float, "Adam lr of DKMT's joint training (paper 1e-2, diverges here; see README)"),
-        "lr_cnp": (float, "Adam lr of the CNP"),
-        "patience": (int, "early-stopping patience in epochs (paper 5)"),
-        "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
-        "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
-        "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
-        "max_epochs_cnp": (int, "epoch cap of the CNP"),
-        "batch_size": (int, "deep mean minibatch size"),
-    }
-    for name, (kind, text) in hyper.items():
+    for name, (kind, text) in HYPER_PARAMETERS.items():
         ap.add_argument(
             "--" + name.replace("_", "-"),
             type=kind,
@@ -118,19 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         cfg = TrainConfig(
-            seed=args.seed,
-            folds=args.folds,
-            lr_mean=args.lr_mean,
-            lr_kernel=args.lr_kernel,
-            lr_dkmt=args.lr_dkmt,
-            lr_cnp=args.lr_cnp,
-            patience=args.patience,
-            val_fraction=args.val_fraction,
-            max_epochs_mean=args.max_epochs_mean,
-            max_epochs_kernel=args.max_epochs_kernel,
-            max_epochs_cnp=args.max_epochs_cnp,
-            batch_size=args.batch_size,
-            progress=not args.no_progress,
+            **{name: getattr(args, name) for name in HYPER_PARAMETERS}, progress=not args.no_progress
         )
         t0 = time.perf_counter()
         tasks = load_tasks(args.data, spec, volume_unit=args.volume_unit, progress=cfg.progress)
