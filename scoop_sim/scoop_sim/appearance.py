@@ -1,12 +1,15 @@
 """The terrain's colour texture: each material's grains painted at their scale, composited by
 the material exposed at each point (a Layers terrain shows its lower material where the top
-was dug away; a Mixture shows grains of both)."""
+was dug away; a Mixture shows grains of both), and over it the coarse grains lying at the
+surface (grains.py), each a shaded disc where it lies, so the image shows where the stones,
+paper balls or peanuts are; between them the material lies in their shadow."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import gaussian_filter, zoom
 
+from scoop_sim.grains import COARSE
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.terrain import Terrain
 
@@ -52,6 +55,9 @@ class TerrainPainter:
         tx = np.linspace(0, terrain.nx - 1, tex_shape[1])
         self._iy = np.rint(ty).astype(int)[:, None]
         self._ix = np.rint(tx).astype(int)[None, :]
+        # texel centres in the tray frame (m)
+        self._tx = (np.arange(tex_shape[1]) + 0.5) * self.texel - terrain.size[0] / 2
+        self._ty = (np.arange(tex_shape[0]) + 0.5) * (terrain.size[1] / tex_shape[0]) - terrain.size[1] / 2
 
     def paint(self) -> np.ndarray:
         """(H, W, 3) uint8 texture, row 0 at -y (flip rows for MuJoCo, whose row 0 is +y)."""
@@ -62,4 +68,32 @@ class TerrainPainter:
         for i, pat in self.patterns.items():
             sel = pick == i
             out[sel] = pat[sel]
-        return (out * 255).astype(np.uint8)
+        out[COARSE[pick]] *= GAP_SHADE
+        self._paint_grains(out)
+        return (np.clip(out, 0.0, 1.0) * 255).astype(np.uint8)
+
+    def _paint_grains(self, out: np.ndarray) -> None:
+        """Draw the visible grains into `out` (H, W, 3) as discs, darker towards their rim."""
+        g = self.terrain.grains
+        idx = g.surface(self.terrain.height)
+        for i in idx[np.argsort(g.z[idx] + 0.5 * g.d[idx], kind="stable")]:  # higher grains on top
+            r = 0.5 * g.d[i]
+            x0, x1 = np.searchsorted(self._tx, [g.x[i] - r, g.x[i] + r])
+            y0, y1 = np.searchsorted(self._ty, [g.y[i] - r, g.y[i] + r])
+            if x1 <= x0 or y1 <= y0:
+                continue
+            ddx = self._tx[x0:x1][None, :] - g.x[i]
+            ddy = self._ty[y0:y1][:, None] - g.y[i]
+            rho2 = (ddx * ddx + ddy * ddy) / (r * r)
+            disc = rho2 <= 1.0
+            if not disc.any():
+                continue
+            m = MATERIALS[MATERIAL_NAMES[g.mat[i]]]
+            rgb = np.array(m.rgb_alt if g.alt[i] else m.rgb) * g.shade[i]
+            light = 1.0 - RIM_SHADE * np.clip(rho2, 0.0, 1.0)  # a rounded top is lit in the middle
+            patch = out[y0:y1, x0:x1]
+            patch[disc] = rgb[None, :] * light[disc][:, None]
+
+
+GAP_SHADE = 0.7  # brightness between coarse grains (in their shadow), relative to the pattern
+RIM_SHADE = 0.35  # how much darker a grain's rim is than its top

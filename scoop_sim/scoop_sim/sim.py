@@ -116,7 +116,7 @@ class ScoopSim:
         elif not isinstance(spec, TerrainSpec):
             raise InvalidSpecError(f"spec must be a TerrainSpec, a dict or None, got {type(spec).__name__}")
         self.terrain.generate(spec, seed)
-        self.soil = SoilModel(self.terrain, np.random.default_rng(np.random.SeedSequence([seed, 23])))
+        self.soil = SoilModel(self.terrain)
         tex_shape = (int(self.model.tex_height[self._tex]), int(self.model.tex_width[self._tex]))
         self._painter = TerrainPainter(self.terrain, tex_shape, seed)
         self._paint_version = -1
@@ -141,6 +141,8 @@ class ScoopSim:
         self.data.qpos[:] = q
         self.data.qvel[:] = 0.0
         self.data.qacc[:] = 0.0
+        self.data.qacc_warmstart[:] = 0.0  # no solver state carries over from earlier motion
+        self.data.qfrc_applied[:] = 0.0
         self.data.xfrc_applied[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.controller.set_target(
@@ -282,6 +284,7 @@ class ScoopSim:
         T0[:3, :3], T0[:3, 3] = rot0, pos0
         q0 = self.solve_ik(T0, Q_READY)
         record: list = []
+        self.soil.new_scoop()
         n_events = len(self.soil.events)
         t_start = self.time
         if full_cycle:

@@ -16,9 +16,15 @@ Each step, given the scoop's pose, it
 Material put down beside the cut (pushed aside, spilled) keeps its identity: it becomes the top
 layer of the cells it lands on (Terrain.deposit); nothing that lands on a cardboard sheet
 becomes sheet.
-When the bowl leaves the soil after penetrating, the scoop "ends": coarse grains are counted
-as whole grains (some roll off; a stone as wide as the scoop is caught whole now and then),
-compressible material is pressed, the soil relaxes.
+When the bowl leaves the soil after penetrating, the scoop "ends": coarse materials are counted
+in the whole grains (grains.py) that entered the bowl, compressible material is pressed, the
+soil relaxes.
+
+Nothing here draws a random number: how a scoop's load heaps, how readily material climbs into
+the bowl and how readily coarse grains jam are the terrain's hidden fields read where the
+scoop starts (terrain.py), and which grains the bowl holds follows from where they lie. An
+outcome depends only on the action and the terrain's state, not on the scoops before it
+elsewhere.
 """
 
 from __future__ import annotations
@@ -29,9 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scoop_sim import bowl, reece
+from scoop_sim.grains import COARSE, bulk_volume
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.robot import SCOOP_WIDTH
-from scoop_sim.terrain import Terrain
+from scoop_sim.terrain import MAX_ELEVATION, Terrain
 
 G = 9.81
 N_MAT = len(MATERIAL_NAMES)
@@ -61,6 +68,7 @@ SOIL_STIFFNESS = 2.0e4  # N/m, elastic range of the soil contact before it yield
 SOIL_DAMPING = 30.0  # N s/m, on the elastic part
 EDGE_THICKNESS = 0.003  # m, blade edge
 SIDE_WIDTH = 0.01  # m, extra cutting width of the two side walls
+RESUME_RISE = 0.05  # m: a bowl that rose this far above the tray's walls after a scoop has left it
 RAKE_MIN = math.radians(10)  # smallest rake angle of the inner face's cutting (Reece) model
 
 
@@ -98,11 +106,14 @@ class SoilState:
     reached_depth: float = 0.0
     peak_force: float = 0.0
     stall_time: float = 0.0
-    jam_noise: float = 1.0
+    jam_noise: float = 1.0  # hidden jamming propensity where this scoop started (terrain.jamming)
     steps: int = 0
     window: tuple[slice, slice] | None = None  # grid region the scoop touched
-    heap: float = 0.75  # 0..1, how well this scoop's load heaps
-    inflow_noise: float = 1.0  # hidden grain arrangement: how readily grains enter this scoop
+    heap: float = 0.75  # 0..1, how well this scoop's load heaps (terrain.heap at the start)
+    inflow_noise: float = 1.0  # how readily material enters this scoop (terrain.inflow at the start)
+    entered: list = field(default_factory=list)  # arrays of grain indices that entered the bowl, in order
+    grain_drop: tuple | None = None  # (tip xy (2,), heading (2,)) where the last grain entered
+    resumable: bool = False  # a scoop just ended: meeting the soil again goes on with it
     pushed: np.ndarray = field(default_factory=lambda: np.zeros(N_MAT))  # m^3 per material shoved
     # aside by the blade, not yet put down beside the cut
     lock: float = 0.0  # largest interlocking term of this scoop so far (jammed grains stay jammed)
@@ -111,9 +122,8 @@ class SoilState:
 class SoilModel:
     """The soil of one terrain; call step() once per physics step with the scoop pose."""
 
-    def __init__(self, terrain: Terrain, rng: np.random.Generator) -> None:
+    def __init__(self, terrain: Terrain) -> None:
         self.terrain = terrain
-        self.rng = rng
         self.state = SoilState()
         self.events: list[ScoopEvent] = []
         t = terrain
@@ -190,6 +200,8 @@ class SoilModel:
         st = self.state
         t = self.terrain
         st.steps += 1
+        if st.resumable and not st.in_scoop and p[2] > MAX_ELEVATION + RESUME_RISE:
+            st.resumable = False  # the bowl left the tray (e.g. to the measuring pose)
         win = self._window(p, R)
         force = np.zeros(3)
         point = p + R @ np.array([-0.06, 0.0, -0.01])
@@ -222,7 +234,7 @@ class SoilModel:
                 return force + self._content_weight(), point
             return self._spill_free(p, R, force, point, foot, win)
         if not st.in_scoop:
-            self._begin()
+            self._begin(p)
         st.window = (
             (
                 slice(min(st.window[0].start, win[0].start), max(st.window[0].stop, win[0].stop)),
@@ -254,8 +266,9 @@ class SoilModel:
                 zlo = np.where(_SCOOPABLE[t.lower[giy, gix]], zlo, np.maximum(zlo, zi))
                 vols = t.material_volumes(giy[ok], gix[ok], zlo[ok], zhi[ok])
                 st.content += vols * inflow
-                H[cy[ok], cx[ok]] = np.minimum(zlo[ok], zhi[ok])
                 st.pushed += vols * (1.0 - inflow)
+                self._meet_grains(p, M, det, heading, win, giy[ok], gix[ok], zlo[ok], zhi[ok], inflow)
+                H[cy[ok], cx[ok]] = np.minimum(zlo[ok], zhi[ok])
         # 2. spill what the bowl cannot hold
         cap, rim = self.capacity(R, p, sealed=True)
         self._spill(cap, rim, foot, win)
@@ -290,6 +303,54 @@ class SoilModel:
             st.last_tip = None
         st.peak_force = max(st.peak_force, float(np.linalg.norm(force)))
         return force + self._content_weight(), point
+
+    def _meet_grains(
+        self,
+        p: np.ndarray,
+        M: np.ndarray,
+        det: float,
+        heading: np.ndarray,
+        win: tuple[slice, slice],
+        iy: np.ndarray,
+        ix: np.ndarray,
+        z_lo: np.ndarray,
+        z_hi: np.ndarray,
+        inflow: np.ndarray,
+    ) -> None:
+        """The grains whose centres lie in the soil the bowl takes this step (cells iy, ix, column
+        segments [z_lo, z_hi] m) enter the bowl or are shoved aside past the nearer side wall.
+
+        M, det: the tool's rotation restricted to the tray plane and its determinant (bowl
+        coordinates); inflow: (N_MAT,) share of the swept soil that enters, per material.
+        """
+        g = self.terrain.grains
+        if g.n == 0:
+            return
+        met = g.in_segments(g.in_window(win), iy, ix, z_lo, z_hi, self.terrain.nx)
+        if met.size == 0:
+            return
+        lateral = (-M[1, 0] * (g.x[met] - p[0]) + M[0, 0] * (g.y[met] - p[1])) / det
+        inside = g.enters(met, lateral, inflow[g.mat[met]], bowl.W)
+        g.take(met[inside])
+        self.state.entered.append(met[inside])
+        self.state.grain_drop = (p[:2].copy(), heading.copy())
+        out = met[~inside]
+        if out.size:
+            left = np.array([-heading[1], heading[0]])
+            sign = np.where(lateral[~inside] >= 0.0, 1.0, -1.0)
+            distance = bowl.W / 2 + 0.5 * g.d[out] + 0.005 - np.abs(lateral[~inside])
+            g.push_aside(out, sign[:, None] * left[None, :], distance, self.terrain)
+
+    def _drop_back(self, idx: np.ndarray) -> None:
+        """Grains that entered the bowl but are not in its load (spilled, rolled off) lie again in
+        front of the blade where the last grain entered."""
+        g = self.terrain.grains
+        if idx.size == 0 or self.state.grain_drop is None:
+            return
+        at, heading = self.state.grain_drop
+        g.present[idx] = True
+        g.x[idx], g.y[idx] = at[0], at[1]
+        g.push_aside(idx, np.broadcast_to(heading, (idx.size, 2)), 0.5 * g.d[idx] + 0.01, self.terrain)
 
     def _clear(self, p: np.ndarray, R: np.ndarray, margin: float = 0.005) -> bool:
         pts = bowl.OUTLINE @ R.T + p
@@ -438,10 +499,16 @@ class SoilModel:
         return cap, rim
 
     def _spill(self, cap: float, rim: np.ndarray, foot: np.ndarray | None, win) -> None:
+        """Pour what exceeds `cap` (m^3) out at `rim` (3,). Stones (half the opening or wider) are
+        held whole between the walls and do not pour out: the rest of the load does."""
         st = self.state
         total = float(st.content.sum())
         if total > cap + 1e-9:
-            excess = st.content * (1.0 - cap / total)
+            loose = np.where(_STONE, 0.0, st.content)
+            n = float(loose.sum())
+            if n <= 0.0:
+                return
+            excess = loose * min(1.0, (total - cap) / n)
             st.content -= excess
             self._deposit(rim, excess, foot, win)
 
@@ -462,47 +529,73 @@ class SoilModel:
         if self.state.in_scoop:
             self._end()
 
-    def _begin(self) -> None:
+    def new_scoop(self) -> None:
+        """The load of the last scoop was delivered (the bowl is empty): the next contact with the
+        soil starts a new scoop."""
+        self.state.resumable = False
+        self.state.content[:] = 0.0
+
+    def _begin(self, p: np.ndarray) -> None:
+        """The blade meets the soil with its tip at p (3,).
+
+        Right after a scoop ended (the bowl came clear of the surface but has not left the tray,
+        RESUME_RISE above its walls, since, nor was a new scoop announced) this is the same scoop
+        going on: its load, grains and records are kept. Otherwise a new scoop starts: the previous
+        sample was delivered, and the hidden fields are read where this one starts.
+        """
         st = self.state
-        st.content[:] = 0.0  # the previous sample was delivered
+        t = self.terrain
         st.in_scoop = True
+        st.anchor = None
+        st.last_tip = None
+        if st.resumable:
+            return
+        st.content[:] = 0.0  # the previous sample was delivered
         st.h_start = self.terrain.height.copy()
         st.reached_depth = 0.0
         st.peak_force = 0.0
         st.stall_time = 0.0
         st.lock = 0.0
-        st.anchor = None
-        st.last_tip = None
-        st.jam_noise = float(np.exp(0.35 * self.rng.standard_normal()))
-        st.heap = float(self.rng.uniform(0.5, 1.0))
-        st.inflow_noise = float(self.rng.uniform(0.85, 1.15))
+        iy, ix = t.index_of(p[0], p[1])
+        st.jam_noise = float(t.jamming[iy, ix])
+        st.heap = float(t.heap[iy, ix])
+        st.inflow_noise = float(t.inflow[iy, ix])
         st.window = None
+        st.entered = []
+        st.grain_drop = None
+        st.pushed[:] = 0.0  # what a blade still pushed when it left the soil fell back into its cut
+        st.steps = 0  # the stages that run every few steps count from the scoop's own start
 
     def _end(self) -> None:
         st = self.state
         st.in_scoop = False
+        st.resumable = True
         content = st.content
-        # coarse grains come as whole grains; the wider ones roll off the blade. The bulk the
-        # bowl took in is counted in grains, a last part-grain as a grain from half of one; for
-        # stones (half the opening or wider) with the probability of its fraction: a stone larger
-        # than the bulk taken in is sometimes caught whole
-        for mid in np.nonzero(content > 0)[0]:
-            dmin, dmax = _PROP["grain_size"][mid], _PROP["grain_size_max"][mid]
-            if dmin < 0.015:
+        # coarse materials: the bowl holds the whole grains that entered it, in the order they
+        # entered, as far as its load of that material (after spills) reaches: a last grain
+        # counts if at least half of it is in the load; a stone (half the opening or wider)
+        # counts whole if any of its material is left in the bowl
+        entered = np.concatenate(st.entered) if st.entered else np.zeros(0, dtype=int)
+        grains = self.terrain.grains
+        held: list[np.ndarray] = []
+        for mid in np.nonzero(COARSE)[0]:
+            mine = entered[grains.mat[entered] == mid]
+            if content[mid] <= 0.0 and mine.size == 0:
                 continue
-            kept, left = 0.0, float(content[mid])
-            for _ in range(200):
-                g = float(self.rng.uniform(0.8 * dmin, dmax))
-                vg = math.pi / 6.0 * g**3 / 0.6  # bulk volume one grain occupies
-                if _STONE[mid]:
-                    if left <= 0.0 or (left < vg and self.rng.random() >= left / vg):
-                        break
-                elif left < 0.5 * vg:
+            vg = bulk_volume(grains.d[mine])
+            left = float(content[mid])
+            kept = 0.0
+            n_kept = 0
+            for v in vg:
+                if left <= 0.0 or (not _STONE[mid] and left < 0.5 * v):
                     break
-                left -= vg
-                if g < SCOOP_WIDTH and self.rng.random() < 1.0 - (g / SCOOP_WIDTH) ** 2:
-                    kept += vg
+                left -= v
+                kept += v
+                n_kept += 1
             content[mid] = min(kept, bowl.VOLUME)
+            self._drop_back(mine[n_kept:])
+            held.append(mine[:n_kept])
+        st.entered = held  # a scoop that goes on counts these again with what it takes next
         # compressible material is pressed by the blade (harder for larger forces)
         press = 0.5 * min(1.0, st.peak_force / 20.0)
         content *= 1.0 - _PROP["compressibility"] * press
@@ -515,6 +608,7 @@ class SoilModel:
                 slice(max(w[1].start - m, 0), min(w[1].stop + m, t.nx)),
             )
             t.relax(iterations=60, window=region)
+            t.grains.settle(t.height, region)
         self.events.append(
             ScoopEvent(content.copy(), float(max(st.reached_depth, 0.0)), st.peak_force, st.stall_time > 0.2)
         )

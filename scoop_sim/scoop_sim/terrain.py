@@ -6,9 +6,23 @@ height field rows. Heights are metres above the tray floor.
 
 Each grid point has an upper layer, a mixture of materials `upper_a` and `upper_b` with
 fraction `upper_frac` of `upper_a` (1 for a pure material), and below `interface` (m above
-the floor) the material `lower` (Layers composition; elsewhere interface = 0). A hidden
-`packing` field (multiplier near 1, smooth, seeded) changes the soil's resistance and bulk
-from place to place; it is not visible in the image.
+the floor) the material `lower` (Layers composition; elsewhere interface = 0).
+
+Everything random about a terrain is drawn when it is made, from its seed, never while it is
+scooped: the topography, the layout, the coarse grains lying in it (``grains``: objects in the
+height field and the image, see grains.py) and the hidden fields, which the camera cannot see
+and which vary smoothly in space (correlation length ``HIDDEN_SIGMA``), so that a few nearby
+scoops reveal them as on a real tray:
+
+- ``packing`` (multiplier near 1): how densely the material is packed, raising the soil's
+  strength and resistance;
+- ``jamming`` (multiplier, log-normal with sigma 0.35): how readily coarse grains form force
+  chains against the blade (grain arrangement and angularity);
+- ``heap`` (0.5..1): how well a scoop's load heaps above the bowl's rim (moisture, fines);
+- ``inflow`` (0.85..1.15): how readily material climbs into the bowl rather than flowing
+  around the blade;
+- in a Layers terrain, the top layer's thickness varies around its mean (a buried interface
+  that is not level).
 """
 
 from __future__ import annotations
@@ -20,8 +34,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.ndimage import gaussian_filter
+from scipy.special import ndtr
 
 from scoop_sim.errors import InvalidSpecError, UnknownCompositionError
+from scoop_sim.grains import Grains
 from scoop_sim.materials import (
     MATERIAL_NAMES,
     MATERIALS,
@@ -34,6 +50,11 @@ COMPOSITIONS: tuple[str, ...] = ("single", "mixture", "partition", "layers")
 N_MATERIALS: dict[str, int] = {"single": 1, "mixture": 2, "partition": 2, "layers": 3}
 MAX_ELEVATION = 0.2  # m, the tray's wall height and the terrain's highest point
 MAX_SLOPE = math.radians(30.0)
+# grid cells (5 mm): std of the Gaussian smoothing of the hidden fields, about 6 cm, so two
+# scoops one grid step (2-3 cm) apart see nearly the same hidden soil and two 20 cm apart
+# see unrelated soil
+HIDDEN_SIGMA = 12.0
+LAYER_THICKNESS_VARIATION = 0.35  # relative std of the top layer's thickness (Layers)
 FEATURE_KINDS: tuple[str, ...] = ("slope", "mound", "ridge", "trench")
 
 
@@ -48,7 +69,8 @@ class TerrainSpec:
     features: topography features, each a dict {kind: slope|mound|ridge|trench, x, y (m, tray
         frame), height (m), width (m), angle (rad)}; None = random.
     partition_angle: rad, direction of the partition line's normal; partition_offset: m.
-    layer_thickness: m, thickness of the top layer (layers composition).
+    layer_thickness: m, mean thickness of the top layer (layers composition); it varies
+        smoothly around this value (a hidden field, LAYER_THICKNESS_VARIATION).
     mixture_fraction: fraction of materials[0] in a mixture.
     """
 
@@ -224,6 +246,12 @@ class Terrain:
         self.lower = np.zeros(shape, dtype=np.int16)
         self.interface = np.zeros(shape)
         self.packing = np.ones(shape)
+        self.jamming = np.ones(shape)
+        self.heap = np.full(shape, 0.75)
+        self.inflow = np.ones(shape)
+        self.grains = Grains.empty()
+        self.grain_relief = np.zeros(shape)  # m the surface grains raised the height field when made
+        self._layer_ids: tuple[int, int] | None = None
         self.tan_repose = np.zeros(shape)
         self.version = 0  # bumped on every change (renderers re-upload when it changes)
         self._tan_by_id = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NAMES])
@@ -232,7 +260,7 @@ class Terrain:
     # ------------------------------------------------------------------ generation
     def generate(self, spec: TerrainSpec, seed: int) -> None:
         """Build the terrain of `spec`; values the spec leaves unset are drawn from `seed`."""
-        r_topo, r_layout, r_pack, _ = _streams(seed, 4)
+        r_topo, r_layout = _streams(seed, 2)
         X, Y = np.meshgrid(self.xs, self.ys)
         base = spec.base_height if spec.base_height is not None else float(r_topo.uniform(0.06, 0.10))
         feats = spec.features if spec.features is not None else _random_features(r_topo, self.size)
@@ -263,9 +291,9 @@ class Terrain:
                 if spec.mixture_fraction is not None
                 else float(r_layout.uniform(0.35, 0.65))
             )
-            noise = gaussian_filter(r_layout.normal(0.0, 1.0, X.shape), 4.0)
-            noise /= max(noise.std(), 1e-9)
-            self.upper_frac[:] = np.clip(frac + 0.08 * noise, 0.05, 0.95)
+            self.upper_frac[:] = np.clip(
+                frac + 0.12 * _smooth_field(r_layout, X.shape, HIDDEN_SIGMA), 0.05, 0.95
+            )
         elif spec.composition == "partition":
             a = np.where(side0, ids[0], ids[1])
             b = a
@@ -290,6 +318,7 @@ class Terrain:
         )
         self.tan_repose[:] = np.minimum(self._tan_by_id[self.upper_a], self._tan_by_id[self.upper_b])
         self.relax(iterations=300)
+        self._layer_ids = None
         if spec.composition == "layers":
             t = (
                 spec.layer_thickness
@@ -297,12 +326,39 @@ class Terrain:
                 else float(r_layout.uniform(0.02, 0.04))
             )
             self.lower[side0] = ids[1]
-            self.interface[side0] = np.maximum(self.height[side0] - t, 0.0)
-        sig = np.array([MATERIALS[n].packing_variance for n in MATERIAL_NAMES])[self.upper_a]
-        noise = gaussian_filter(r_pack.normal(0.0, 1.0, X.shape), 3.0)
-        noise /= max(noise.std(), 1e-9)
-        self.packing[:] = np.exp(sig * noise)
+            self._layer_thickness, self._side0, self._layer_top = t, side0, self.height.copy()
+            self._layer_ids = (ids[0], ids[1])
+        self.draw_hidden(seed)
+        self.grains = Grains.generate(self, seed)
+        before = self.height.copy()
+        self.grains.raise_surface(self)
+        np.clip(self.height, 0.0, MAX_ELEVATION, out=self.height)
+        self.grain_relief = self.height - before
         self.version += 1
+
+    def draw_hidden(self, seed: int) -> None:
+        """(Re)draw the hidden fields from `seed` (generate() uses the terrain seed).
+
+        Nothing visible changes, except, in a Layers terrain, where the top layer ends below the
+        surface (the interface). Call before any scoop; used alone to measure how much of an
+        outcome the hidden fields decide (scoop_sim.repeat_cv).
+        """
+        r_pack, r_jam, r_heap, r_inflow, r_layer = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 7]).spawn(5)
+        )
+        shape = self.height.shape
+        sig = np.array([MATERIALS[n].packing_variance for n in MATERIAL_NAMES])[self.upper_a]
+        self.packing[:] = np.exp(sig * _smooth_field(r_pack, shape, HIDDEN_SIGMA))
+        self.jamming[:] = np.exp(0.35 * _smooth_field(r_jam, shape, HIDDEN_SIGMA))
+        self.heap[:] = 0.5 + 0.5 * ndtr(_smooth_field(r_heap, shape, HIDDEN_SIGMA))
+        self.inflow[:] = 0.85 + 0.3 * ndtr(_smooth_field(r_inflow, shape, HIDDEN_SIGMA))
+        if self._layer_ids is not None:
+            t = self._layer_thickness * np.exp(
+                LAYER_THICKNESS_VARIATION * _smooth_field(r_layer, shape, HIDDEN_SIGMA)
+            )
+            side0 = self._side0
+            self.interface[:] = 0.0
+            self.interface[side0] = np.maximum(self._layer_top[side0] - np.clip(t, 0.005, 0.15)[side0], 0.0)
 
     # ------------------------------------------------------------------ queries
     def surface_height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
@@ -497,6 +553,13 @@ class Terrain:
         d_ua[hit], d_ub[hit], d_uf[hit] = src_a[hit], src_b[hit], src_f[hit]
         tr = self.tan_repose[win][dst]
         tr[hit] = np.minimum(self._tan_by_id[src_a[hit]], self._tan_by_id[src_b[hit]])
+
+
+def _smooth_field(rng: np.random.Generator, shape: tuple[int, int], sigma: float) -> np.ndarray:
+    """A Gaussian random field (shape) with zero mean, unit std, smoothed over `sigma` cells."""
+    f = gaussian_filter(rng.normal(0.0, 1.0, shape), sigma, mode="reflect")
+    f -= f.mean()
+    return f / max(float(f.std()), 1e-9)
 
 
 def _limit_slopes(h: np.ndarray, tan_max: float, d: float) -> np.ndarray:

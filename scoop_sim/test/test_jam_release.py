@@ -35,9 +35,9 @@ pytestmark = pytest.mark.slow
 ROCK = {"composition": "single", "materials": ["Rock"]}
 # (terrain seed, soft scoop x, y (m), yaw (rad), depth (m)): scoops that jam in the closing turn
 CASES = (
-    (6, (0.0707, -0.0878, 7 * math.pi / 4, 0.065)),
-    (13, (0.0794, -0.0103, math.pi / 4, 0.08)),
-    (17, (0.138, -0.0264, 7 * math.pi / 4, 0.08)),
+    (38, (0.0131, 0.087, 5 * math.pi / 4, 0.065)),
+    (32, (-0.1492, 0.0715, math.pi, 0.065)),
+    (15, (0.0451, 0.0377, 5 * math.pi / 4, 0.08)),
 )
 CLOSING_STRETCH = 1.35  # the planner's closing turn (joint limits) over the simulator's timing
 PERIOD = 0.008  # s, target updates (2 physics steps; the driver streams at 100 Hz)

@@ -65,10 +65,16 @@ def test_generated_topography_is_within_the_papers_limits(seed):
     t = Terrain()
     t.generate(random_spec(np.random.default_rng(seed), "partition", ("Sand", "Gravel")), seed)
     assert 0.0 < t.height.min() and t.height.max() <= MAX_ELEVATION
-    gy, gx = np.gradient(t.height, t.dy, t.dx)
+    # the topography (what the grains lying on it do not add) keeps the paper's 30 deg limit
+    gy, gx = np.gradient(t.height - t.grain_relief, t.dy, t.dx)
     slope = np.degrees(np.arctan(np.hypot(gx, gy)))
     assert np.percentile(slope, 99.5) <= 30.0
     assert t.height.max() - t.height.min() > 0.02  # not flat: slopes, mounds, ridges
+    # the gravel's grains stand out of it, no steeper than gravel's angle of repose from the
+    # surface they lie on (the cells' slope to a neighbour without relief)
+    assert t.grain_relief.max() > 0.005
+    rise = np.diff(t.grain_relief, axis=1) / t.dx
+    assert np.abs(rise).max() <= math.tan(MATERIALS["Gravel"].repose_angle) + 1e-9
 
 
 def test_layers_hide_a_lower_material_that_digging_reveals():
@@ -79,8 +85,12 @@ def test_layers_hide_a_lower_material_that_digging_reveals():
     iy, ix = t.index_of(-0.2, 0.0)
     a, _, _ = t.surface_material()
     assert MATERIAL_NAMES[a[iy, ix]] == "Packing Peanuts"
-    assert t.height[iy, ix] - t.interface[iy, ix] == pytest.approx(0.02)
-    t.height[iy, ix] -= 0.03
+    # the top layer is 2 cm thick on average and its interface is not level (a hidden field)
+    left = (t.xs[None, :] < 0.05) & (t.ys[:, None] == t.ys[:, None])
+    thickness = (t.height - t.grain_relief - t.interface)[left]
+    assert np.median(thickness) == pytest.approx(0.02, rel=0.25)
+    assert thickness.std() > 0.002
+    t.height[iy, ix] = t.interface[iy, ix] - 0.005
     a, _, _ = t.surface_material()
     assert MATERIAL_NAMES[a[iy, ix]] == "Slate"
     iy2, ix2 = t.index_of(0.3, 0.0)
