@@ -29,6 +29,7 @@ setup(
             "scoop_collect = scoop_model.collect:main",
             "scoop_train = scoop_model.train:main",
             "scoop_evaluate = scoop_model.evaluate:main",
+            "scoop_diagnose = scoop_model.diagnose:main",
         ],
     },
 )

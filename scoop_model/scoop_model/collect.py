@@ -5,7 +5,9 @@ over the training materials; test 16 = 4 each of Single / Partition / Mixture / 
 novel materials) gets ``--scoops`` random scoops (uniform x, y in the tray, one of 8 yaws
 45 deg apart, depth in [0.03, 0.08] m, soft or hard); a scoop the arm cannot reach is
 discarded and another drawn, as in the paper. Every row carries the overhead RGB-D image
-rendered just BEFORE its scoop (the terrain changes as it is scooped). Terrains run in
+rendered just BEFORE its scoop (the terrain changes as it is scooped) and, in optional columns
+the published dataset lacks, the scoop start in the tray frame (``tray_x``, ``tray_y``) and the
+material it met (``scoop_material``, see ``scoop_material``). Terrains run in
 parallel worker processes; each finished terrain is written atomically to
 ``OUT/terrain_XXXX.parquet``, so an interrupted run resumes where it stopped.
 
@@ -70,6 +72,23 @@ def _sim(width: int, height: int):
     return _SIM
 
 
+def exposed_material(sim, x: float, y: float) -> str | None:
+    """The material exposed at the grid cell under tray point (x, y) (the larger share of a mix)."""
+    from scoop_sim.materials import MATERIAL_NAMES
+
+    iy, ix = sim.terrain.index_of(x, y)
+    win = (slice(int(iy), int(iy) + 1), slice(int(ix), int(ix) + 1))
+    a, b, frac = sim.terrain.surface_material(win)
+    return MATERIAL_NAMES[int(a[0, 0] if frac[0, 0] >= 0.5 else b[0, 0])]
+
+
+def scoop_material(result, exposed: str | None) -> str | None:
+    """What a scoop met: the material its bowl held most of, else ``exposed`` (the start cell's)."""
+    if result.material_volumes and max(result.material_volumes) > 0:
+        return result.materials[int(np.argmax(result.material_volumes))]
+    return exposed
+
+
 def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[int, int, float]:
     """Collect one terrain; returns (terrain_id, scoops, seconds)."""
     from scoop_perception.tray_geometry import tray_to_pixel
@@ -92,6 +111,7 @@ def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[i
             x, y = rng.uniform(*X_RANGE), rng.uniform(*Y_RANGE)
             yaw, depth, stiffness = float(rng.choice(YAWS)), rng.uniform(*DEPTH_RANGE), int(rng.integers(2))
             z = float(sim.surface_height(x, y))
+            exposed = exposed_material(sim, x, y)
             try:
                 result = sim.execute(x, y, yaw, depth, stiffness)
             except (UnreachableError, InvalidActionError):
@@ -116,6 +136,8 @@ def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[i
                 depth,
                 stiffness,
                 result.volume,
+                tray_xy=(x, y),
+                scoop_material=scoop_material(result, exposed),
             )
         )
         image = None  # the scoop changed the terrain: render again before the next one

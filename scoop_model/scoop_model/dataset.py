@@ -18,6 +18,11 @@ One row per executed scoop, with the RGB-D image of the terrain BEFORE that scoo
 | stiffness | float32 | 0 soft, 1 hard (250 / 750 N/m also accepted) |
 | scooped_volume | float32 | volume (unit in the file metadata, m^3 for ours) |
 
+Optional columns (our collection writes them; the published dataset lacks them, and the loader
+reads them when present): ``tray_x``, ``tray_y`` (float32, m: the scoop start in the tray frame)
+and ``scoop_material`` (string: the material the bowl held most of, or the exposed material at
+the start cell when the scoop came back empty). ``scoop_diagnose``'s oracle kernels need them.
+
 File metadata (Parquet key-value, our additions; absent in the published dataset):
 ``scoop.yaw_frame`` ("tray" or "image"), ``scoop.volume_unit`` ("m3", "cm3"),
 ``scoop.K`` and ``scoop.T_tray_camera`` (JSON 3x3 / 4x4). Without them the loader assumes
@@ -72,6 +77,11 @@ SCHEMA = pa.schema(
         ("stiffness", pa.float32()),
         ("scooped_volume", pa.float32()),
     ]
+)
+EXTRA_FIELDS = (
+    pa.field("tray_x", pa.float32()),
+    pa.field("tray_y", pa.float32()),
+    pa.field("scoop_material", pa.string()),
 )
 REQUIRED = [f.name for f in SCHEMA if f.name not in ("material_2", "material_3", "ft_csv_path")]
 VOLUME_UNITS = {"m3": 1.0, "cm3": 1e-6, "ml": 1e-6}
@@ -149,8 +159,13 @@ def make_row(
     scoop_depth: float,
     stiffness: int,
     volume_m3: float,
+    tray_xy: tuple[float, float] | None = None,
+    scoop_material: str | None = None,
 ) -> dict:
-    """One row of the schema from arrays (or already encoded images)."""
+    """One row of the schema from arrays (or already encoded images).
+
+    ``tray_xy`` (m) and ``scoop_material`` fill the optional columns (see the module docstring).
+    """
     rgb_png = rgb if isinstance(rgb, bytes) else encode_rgb(rgb)
     depth_png, lo, hi = depth if isinstance(depth, tuple) else encode_depth(depth)
     mats = list(materials) + [None] * (3 - len(materials))
@@ -172,6 +187,8 @@ def make_row(
         "scoop_depth": float(scoop_depth),
         "stiffness": float(stiffness),
         "scooped_volume": float(volume_m3),
+        **({} if tray_xy is None else {"tray_x": float(tray_xy[0]), "tray_y": float(tray_xy[1])}),
+        **({} if scoop_material is None else {"scoop_material": str(scoop_material)}),
     }
 
 
@@ -187,10 +204,15 @@ def file_metadata(
 
 
 def write_table(rows: list[dict], path: str | os.PathLike, metadata: dict[bytes, bytes]) -> Path:
-    """Write rows to ``path`` (Parquet) atomically (temporary file + rename)."""
+    """Write rows to ``path`` (Parquet) atomically (temporary file + rename).
+
+    The optional columns (``EXTRA_FIELDS``) are written when any row has them.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    table = pa.Table.from_pylist(rows, schema=SCHEMA.with_metadata(metadata))
+    extra = [f for f in EXTRA_FIELDS if any(f.name in r for r in rows)]
+    schema = pa.schema([*SCHEMA, *extra]).with_metadata(metadata)
+    table = pa.Table.from_pylist(rows, schema=schema)
     tmp = path.with_suffix(path.suffix + ".tmp")
     pq.write_table(table, tmp, compression="zstd")
     os.replace(tmp, path)
@@ -273,6 +295,8 @@ class Rows:
     scoop_depth: np.ndarray
     stiffness: np.ndarray
     volume_m3: np.ndarray
+    tray_xy: np.ndarray | None = None  # (N, 2) m, NaN where null; None without the columns
+    scoop_material: list[str | None] | None = None
 
 
 def validate(table: pa.Table, volume_unit: str | None = None) -> tuple[Rows, list[tuple[int, str]]]:
@@ -375,6 +399,9 @@ def validate(table: pa.Table, volume_unit: str | None = None) -> tuple[Rows, lis
         good["scoop_depth"].append(numeric["scoop_depth"])
         good["stiffness"].append(_stiffness_code(numeric["stiffness"]))
         good["volume_m3"].append(max(0.0, numeric["scooped_volume"] * scale))
+        good["tray_xy"].append(tuple(_optional_float(cols, c, i) for c in ("tray_x", "tray_y")))
+        mat = cols["scoop_material"][i] if "scoop_material" in cols else None
+        good["scoop_material"].append(str(mat).strip() if mat not in (None, "") else None)
     rows = Rows(
         row=np.asarray(good["row"], dtype=np.int64),
         terrain_id=np.asarray(good["terrain_id"], dtype=np.int64),
@@ -390,8 +417,18 @@ def validate(table: pa.Table, volume_unit: str | None = None) -> tuple[Rows, lis
         scoop_depth=np.asarray(good["scoop_depth"], dtype=np.float64),
         stiffness=np.asarray(good["stiffness"], dtype=np.uint8),
         volume_m3=np.asarray(good["volume_m3"], dtype=np.float64),
+        tray_xy=np.asarray(good["tray_xy"], dtype=np.float64).reshape(-1, 2)
+        if "tray_x" in cols and "tray_y" in cols
+        else None,
+        scoop_material=good["scoop_material"] if "scoop_material" in cols else None,
     )
     return rows, bad
+
+
+def _optional_float(cols: dict[str, list], name: str, i: int) -> float:
+    """Row i of an optional numeric column; NaN when the column or the value is missing."""
+    v = cols[name][i] if name in cols else None
+    return float(v) if v is not None else float("nan")
 
 
 def spec_to_json(spec: PatchSpec) -> dict:
@@ -462,6 +499,10 @@ def load_tasks(
                 depth=rows.scoop_depth[sel],
                 stiffness=rows.stiffness[sel],
                 volume=rows.volume_m3[sel],
+                tray_xy=None if rows.tray_xy is None else rows.tray_xy[sel],
+                scoop_material=None
+                if rows.scoop_material is None
+                else tuple(rows.scoop_material[i] for i in sel),
             )
         )
     return tasks

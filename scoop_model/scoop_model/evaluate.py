@@ -21,7 +21,9 @@ import csv
 import json
 import sys
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -41,13 +43,31 @@ CM3 = 1e6
 LABELS = {"codega": "CoDeGa", "dkmt": "DKMT", "cnp": "CNP", "mean": "Non-adaptive"}
 
 
+class Predictor(Protocol):
+    """What the deployment protocol needs of a model (``LoadedModel`` is one; so are
+    ``scoop_diagnose``'s reference kernels): features of a task's scoops and a posterior."""
+
+    @property
+    def adaptive(self) -> bool: ...
+
+    def encode(self, patches: np.ndarray) -> Any: ...
+
+    def predict(
+        self,
+        features_q: Any,
+        depth_q: np.ndarray,
+        stiffness_q: np.ndarray,
+        features_s: Any,
+        depth_s: np.ndarray,
+        stiffness_s: np.ndarray,
+        volume_s: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 def deployment_excluded(task: Task) -> bool:
     """Left out of Table II: Single Cardboard Sheet (the paper), or any terrain that is not
     scoopable (its B, the 5th-largest recorded volume, is below 1 cm^3: any scoop would reach it)."""
-    return (
-        left_out_by_paper(task.composition, task.materials)
-        or float(np.sort(task.volume)[-TOP]) < MIN_SCOOPABLE_B
-    )
+    return left_out_by_paper(task.composition, task.materials) or deployment_threshold(task) < MIN_SCOOPABLE_B
 
 
 def prediction_errors(model: LoadedModel, task: Task, draws: int, seed: int) -> dict[int, np.ndarray]:
@@ -79,9 +99,20 @@ def prediction_errors(model: LoadedModel, task: Task, draws: int, seed: int) -> 
     return out
 
 
-def deployment_attempts(model: LoadedModel, task: Task, gamma: float = GAMMA) -> int:
-    """Attempts until a recorded reward >= the terrain's 5th-largest (UCB or greedy)."""
-    threshold = np.sort(task.volume)[-TOP]
+def deployment_threshold(task: Task) -> float:
+    """B of Table II: the terrain's 5th-largest recorded volume (m^3)."""
+    return float(np.sort(task.volume)[-TOP])
+
+
+def deployment_steps(
+    model: Predictor, task: Task, gamma: float = GAMMA
+) -> Iterator[tuple[np.ndarray, np.ndarray, int]]:
+    """The Table II trial step by step: (candidates (C,), their acquisition (C,), the pick).
+
+    Adaptive models pick by UCB (mean + gamma std) given the scoops so far, others greedily on
+    the mean; the trial ends after the first pick whose recorded volume reaches B.
+    """
+    threshold = deployment_threshold(task)
     feats = model.encode(task.patches)
     tried: list[int] = []
     remaining = np.ones(len(task), dtype=bool)
@@ -98,12 +129,18 @@ def deployment_attempts(model: LoadedModel, task: Task, gamma: float = GAMMA) ->
             task.stiffness[s],
             task.volume[s],
         )
-        pick = int(cand[np.argmax(mean + g * std)])
+        acq = mean + g * std
+        pick = int(cand[np.argmax(acq)])
+        yield cand, acq, pick
         tried.append(pick)
         remaining[pick] = False
         if task.volume[pick] >= threshold:
             break
-    return len(tried)
+
+
+def deployment_attempts(model: Predictor, task: Task, gamma: float = GAMMA) -> int:
+    """Attempts until a recorded reward >= the terrain's 5th-largest (UCB or greedy)."""
+    return sum(1 for _ in deployment_steps(model, task, gamma))
 
 
 def evaluate(

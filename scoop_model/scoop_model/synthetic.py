@@ -134,8 +134,28 @@ def scoop_volume(
     return out
 
 
+def scoop_materials(plan: TerrainPlan, terrain: dict, uv: np.ndarray, depth: np.ndarray) -> tuple[str, ...]:
+    """(N,) the material each scoop meets most: the one at its start pixel (Layers: the top
+    layer when it is at least half the depth, else the bottom one)."""
+    law = terrain["law"]
+    h, w = law.shape
+    u0 = np.clip(np.rint(uv[:, 0]).astype(int), 0, w - 1)
+    v0 = np.clip(np.rint(uv[:, 1]).astype(int), 0, h - 1)
+    out = []
+    for i in range(len(uv)):
+        k = int(law[v0[i], u0[i]])
+        if plan.composition == "Layers" and k == 0 and min(depth[i], LAYER_M) / depth[i] < 0.5:
+            k = 1
+        out.append(plan.materials[k])
+    return tuple(out)
+
+
 def sample_terrain(plan: TerrainPlan, n: int, seed: int) -> dict:
-    """Render a terrain and draw n random scoops (paper ranges); all arrays per scoop."""
+    """Render a terrain and draw n random scoops (paper ranges); all arrays per scoop.
+
+    ``tray_xy`` (n, 2) is the start in a tray-like frame (pixel * PIXEL_M, m) and
+    ``scoop_material`` (n,) the material each scoop meets (``scoop_materials``).
+    """
     rng = np.random.default_rng(seed + 7919 * plan.terrain_id)
     terrain = render_terrain(plan, int(rng.integers(1 << 31)))
     h, w = terrain["height"].shape
@@ -146,7 +166,16 @@ def sample_terrain(plan: TerrainPlan, n: int, seed: int) -> dict:
     stiffness = rng.integers(0, 2, n).astype(np.uint8)
     factor = float(np.exp(rng.normal(0.0, 0.2)))
     volume = scoop_volume(plan, terrain, uv, yaw, depth, stiffness, factor, rng)
-    return {**terrain, "uv": uv, "yaw": yaw, "scoop_depth": depth, "stiffness": stiffness, "volume": volume}
+    return {
+        **terrain,
+        "uv": uv,
+        "yaw": yaw,
+        "scoop_depth": depth,
+        "stiffness": stiffness,
+        "volume": volume,
+        "tray_xy": uv * PIXEL_M,
+        "scoop_material": scoop_materials(plan, terrain, uv, depth),
+    }
 
 
 def synth_tasks(plans: list[TerrainPlan], n: int = 100, seed: int = 0, spec: PatchSpec = SPEC) -> list[Task]:
@@ -164,6 +193,8 @@ def synth_tasks(plans: list[TerrainPlan], n: int = 100, seed: int = 0, spec: Pat
                 s["scoop_depth"],
                 s["stiffness"],
                 s["volume"],
+                s["tray_xy"],
+                s["scoop_material"],
             )
         )
     return tasks
@@ -189,6 +220,8 @@ def synth_rows(plans: list[TerrainPlan], n: int = 100, seed: int = 0) -> list[di
                     s["scoop_depth"][j],
                     int(s["stiffness"][j]),
                     s["volume"][j],
+                    tray_xy=tuple(s["tray_xy"][j]),
+                    scoop_material=s["scoop_material"][j],
                 )
             )
     return rows

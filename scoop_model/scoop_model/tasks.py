@@ -19,6 +19,10 @@ class Task:
     patches: (N, C, H, W) float32, RGB in [0, 1] + depth relative to the start surface (m);
     depth: (N,) scoop depth (m); stiffness: (N,) uint8 0 soft / 1 hard;
     volume: (N,) scooped volume (m^3); materials: the terrain's materials.
+    Optional per-scoop facts (our collection writes them; the published dataset lacks them):
+    tray_xy: (N, 2) scoop start in the tray frame (m); scoop_material: (N,) the material the
+    scoop met (what the bowl held most of, else the exposed material at the start), None
+    where unknown.
     """
 
     terrain_id: int
@@ -28,9 +32,17 @@ class Task:
     depth: np.ndarray
     stiffness: np.ndarray
     volume: np.ndarray
+    tray_xy: np.ndarray | None = None
+    scoop_material: tuple[str | None, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.volume)
+        if self.tray_xy is not None and np.shape(self.tray_xy) != (n, 2):
+            raise ModelError(f"task {self.terrain_id}: tray_xy {np.shape(self.tray_xy)} must be ({n}, 2)")
+        if self.scoop_material is not None and len(self.scoop_material) != n:
+            raise ModelError(
+                f"task {self.terrain_id}: scoop_material has {len(self.scoop_material)} entries, not {n}"
+            )
         if (
             self.patches.ndim != 4
             or self.patches.shape[0] != n
@@ -55,6 +67,8 @@ class Task:
             self.depth[index],
             self.stiffness[index],
             self.volume[index],
+            None if self.tray_xy is None else self.tray_xy[index],
+            None if self.scoop_material is None else tuple(self.scoop_material[i] for i in index),
         )
 
     @property

@@ -11,6 +11,7 @@ import pytest
 
 from scoop_model import synthetic
 from scoop_model.dataset import (
+    EXTRA_FIELDS,
     SCHEMA,
     DatasetError,
     decode_depth,
@@ -45,7 +46,8 @@ def test_depth_png_round_trip():
 
 def test_parquet_round_trip_gives_the_same_tasks(tmp_path, plans, rows):
     path = write_table(rows, tmp_path / "db.parquet", file_metadata(None, None, yaw_frame="image"))
-    assert pq.read_schema(path).remove_metadata().equals(SCHEMA)
+    # The published schema, then our optional per-scoop columns.
+    assert pq.read_schema(path).remove_metadata().equals(pa.schema([*SCHEMA, *EXTRA_FIELDS]))
     tasks = load_tasks(path, synthetic.SPEC)
     direct = synthetic.synth_tasks(plans, n=30, seed=3)
     assert [t.terrain_id for t in tasks] == [t.terrain_id for t in direct]

@@ -1,0 +1,161 @@
+"""scoop_diagnose: optional per-scoop columns, the reference GPs and the report on a synthetic database."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from scoop_model import diagnose, evaluate, synthetic, train
+from scoop_model.config import TrainConfig
+from scoop_model.dataset import file_metadata, load_tasks, spec_to_json, write_table
+from scoop_model.model_io import load_model, save_model
+from scoop_model.terrain_plans import TerrainPlan
+
+# Traps for a mean trained on the training materials (synthetic.py): Cardboard Sheet looks like
+# Shredded Cardboard but gives nothing, Rock looks like Gravel but jams; both look better than
+# the Slate beside them, which holds every large scoop.
+TEST_PLANS = [
+    TerrainPlan(1000, "Partition", ("Cardboard Sheet", "Slate")),
+    TerrainPlan(1001, "Partition", ("Slate", "Cardboard Sheet")),
+    TerrainPlan(1002, "Partition", ("Rock", "Slate")),
+    TerrainPlan(1003, "Partition", ("Slate", "Rock")),
+    TerrainPlan(1004, "Single", ("Rock",)),
+    TerrainPlan(1005, "Mixture", ("Rock", "Packing Peanuts")),
+]
+
+
+@pytest.fixture(scope="module")
+def database(tmp_path_factory):
+    root = tmp_path_factory.mktemp("diag")
+    meta = file_metadata(None, None, yaw_frame="image")
+    write_table(synthetic.synth_rows(TEST_PLANS, n=40, seed=3), root / "test.parquet", meta)
+    bare = [
+        {k: v for k, v in r.items() if k not in ("tray_x", "tray_y", "scoop_material")}
+        for r in synthetic.synth_rows(TEST_PLANS[:2], n=40, seed=3)
+    ]
+    write_table(bare, root / "published.parquet", meta)
+    return root
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory, train_tasks):
+    cfg = TrainConfig(seed=0, progress=False, max_epochs_mean=8, max_epochs_kernel=3, folds=2)
+    module, report = train.train("codega", train_tasks, cfg)
+    patch = {"spec": spec_to_json(synthetic.SPEC)}
+    return save_model(module, "codega", tmp_path_factory.mktemp("model") / "codega", patch, report)
+
+
+def test_optional_columns_round_trip_and_are_absent_from_the_published_schema(database):
+    tasks = load_tasks(database / "test.parquet", synthetic.SPEC)
+    direct = synthetic.synth_tasks(TEST_PLANS, n=40, seed=3)
+    for t, d in zip(tasks, direct, strict=True):
+        np.testing.assert_allclose(t.tray_xy, d.tray_xy, rtol=1e-6)
+        assert t.scoop_material == d.scoop_material
+        assert set(t.scoop_material) <= set(t.materials)
+        sub = t.subset(np.array([3, 1]))
+        assert sub.scoop_material == (t.scoop_material[3], t.scoop_material[1])
+        np.testing.assert_array_equal(sub.tray_xy, t.tray_xy[[3, 1]])
+    bare = load_tasks(database / "published.parquet", synthetic.SPEC)
+    assert all(t.tray_xy is None and t.scoop_material is None for t in bare)
+    assert diagnose.oracle_facts_missing(bare) == ["scoop_material", "tray_x/tray_y"]
+    assert diagnose.oracle_facts_missing(tasks) == []
+
+
+def test_reference_gp_matches_the_closed_form_posterior():
+    task = synthetic.synth_tasks(TEST_PLANS[:1], n=12, seed=0)[0]
+    prior = np.full(len(task), 2e-5)
+    k = diagnose.same_material_kernel(["a", "a", "b"] * 4)
+    gp = diagnose.TaskGP(task, prior, 0.5 * k, 0.1, 1e-5)
+    feats = gp.encode(task.patches)
+    mean, std = gp.predict(feats[[3, 2]], None, None, feats[[0]], None, None, task.volume[[0]])
+    r = (task.volume[0] - prior[0]) / 1e-5
+    # scoop 3 shares scoop 0's material: posterior of a 1-point GP; scoop 2 does not: the prior.
+    assert mean[0] == pytest.approx(prior[3] + 1e-5 * 0.5 / 0.6 * r)
+    assert std[0] == pytest.approx(1e-5 * np.sqrt(0.5 - 0.25 / 0.6 + 0.1))
+    assert mean[1] == pytest.approx(prior[2]) and std[1] == pytest.approx(1e-5 * np.sqrt(0.6))
+
+
+def test_material_oracle_fit_recovers_the_group_variance():
+    rng = np.random.default_rng(0)
+    groups = [rng.normal(rng.normal(0, 1.0), 0.3, size=30) for _ in range(60)]
+    sigma2, noise = diagnose.fit_material_oracle(groups)
+    assert 0.5 < sigma2 < 2.0
+    assert 0.06 < noise < 0.14
+
+
+def test_report_on_a_synthetic_database_where_residuals_follow_the_material(
+    database, model_path, tmp_path, capsys
+):
+    out = tmp_path / "diag.json"
+    assert (
+        diagnose.main(
+            [
+                str(model_path),
+                "--data",
+                str(database / "test.parquet"),
+                "--out",
+                str(out),
+                "--draws",
+                "2",
+                "--threads",
+                "1",
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    report = json.loads(out.read_text())
+    assert "Headroom" in printed and "material-oracle" in printed
+    policies = report["headroom"]["policies"]
+    assert set(policies) == {"greedy", "model", "material-oracle", "spatial-oracle"}
+    # The deep mean is wrong per material here, so knowing the material must pay.
+    assert policies["material-oracle"]["avg_attempts"] < policies["greedy"]["avg_attempts"]
+    tasks = load_tasks(database / "test.parquet", synthetic.SPEC)
+    deployed = [t for t in tasks if not evaluate.deployment_excluded(t)]
+    m = load_model(model_path)
+    assert [r["attempts"] for r in policies["model"]["per_terrain"]] == [
+        evaluate.deployment_attempts(m, t) for t in deployed
+    ]
+    for k in diagnose.CALIBRATION_SHOTS:
+        c = report["calibration"][str(k)]
+        assert c["mean_z2"] > 0 and 0 <= c["top5_within_2std"] <= 1
+    fit = report["deep_mean_fit"]
+    assert fit["all"]["scoops"] == sum(len(t) for t in tasks)
+    assert {"Rock", "Slate", "Cardboard Sheet"} <= set(fit)
+    kern = report["kernel"]
+    assert sum(b["pairs"] for b in kern["co_movement_vs_similarity"]) == sum(
+        len(t) * (len(t) - 1) // 2 for t in tasks
+    )
+    assert kern["within_terrain"]["pairs_different"] > 0
+
+
+def test_published_schema_leaves_the_oracles_out(database, model_path, capsys):
+    assert (
+        diagnose.main(
+            [str(model_path), "--data", str(database / "published.parquet"), "--draws", "1", "--threads", "1"]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "oracles left out: the database lacks scoop_material, tray_x/tray_y" in printed
+    assert "material-oracle" not in printed
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--draws", "0"], ["--draws", "x"], ["--threads", "100"], ["--seed", "-1"]],
+)
+def test_bad_arguments_exit_2_with_one_sentence(database, model_path, argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        diagnose.main([str(model_path), "--data", str(database / "test.parquet"), *argv])
+    assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_missing_model_or_data_is_exit_2(database, model_path, tmp_path, capsys):
+    assert diagnose.main([str(tmp_path / "nope"), "--data", str(database / "test.parquet")]) == 2
+    assert "scoop_diagnose: model" in capsys.readouterr().err
+    assert diagnose.main([str(model_path), "--data", str(tmp_path / "none")]) == 2
+    assert "does not exist" in capsys.readouterr().err
