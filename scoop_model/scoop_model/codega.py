@@ -3,19 +3,24 @@
 1. Split the training materials A into K folds A_1..A_K.
 2. For each fold k: the kernel set is every terrain that contains any material of A_k (whatever
    its other materials); the mean set is the rest. Train a feature extractor + deep mean on the
-   mean set (MSE); record its residuals on every kernel-set terrain as one residual task.
-3. Train one deep kernel (head + RBF hyper-parameters) on all residual tasks by per-task NLML,
-   one task per step, with that task's fold feature extractor loaded and frozen.
-4. Retrain the feature extractor + deep mean from scratch on all data.
-
-Every extractor (the K fold ones and the final one) starts from the same seeded
-initialisation, so the kernel head, trained on the fold extractors' features, sees features of
-the same kind at deployment.
+   mean set (MSE); its residuals on every kernel-set terrain form one residual task each.
+3. Train the final feature extractor + deep mean on all data.
+4. Train one deep kernel head (+ RBF hyper-parameters) on all residual tasks by per-task NLML,
+   one task per step, on frozen features. Which features is the kernel design
+   (``TrainConfig.kernel_design``); in both the deployed kernel reads features computed by the
+   very weights its training read:
+   - ``final``: the final extractor's (step 3), the same at training and at deployment;
+   - ``fold-average``: task k's fold extractor's; the model keeps the K fold extractors and the
+     deployed kernel is the average of the K fold kernels, fold kernel k on fold extractor k.
+5. Calibration: the terrains of ``TrainConfig.calibration_fraction`` are left out of step 4;
+   the GP's outputscale and noise are then fitted by NLML on their residual tasks, the head and
+   lengthscale fixed (held-out residuals, as the deployment's are).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -67,27 +72,28 @@ class ResidualTask:
     residual: torch.Tensor
 
 
-def residual_tasks(model: DeepGP, tasks: list[Task], fold: int) -> list[ResidualTask]:
-    """Residuals of ``model``'s mean and its frozen features on every task."""
+def residual_tasks(
+    mean_model: DeepGP, encode: Callable[[torch.Tensor], torch.Tensor], tasks: list[Task], fold: int
+) -> list[ResidualTask]:
+    """``mean_model``'s residuals on every task, with the frozen features ``encode`` gives
+    (of the patches and of their vertical flips)."""
     out = []
-    model.eval()
+    mean_model.eval()
     with torch.no_grad():
         for t in tasks:
             p = torch.as_tensor(t.patches)
-            a = action_inputs(torch.as_tensor(t.depth), torch.as_tensor(t.stiffness), model.scaling)
-            r = normalise_volume(t.volume, model.scaling).to(torch.float64) - torch.as_tensor(
-                predict_mean(model, t)
+            a = action_inputs(torch.as_tensor(t.depth), torch.as_tensor(t.stiffness), mean_model.scaling)
+            r = normalise_volume(t.volume, mean_model.scaling).to(torch.float64) - torch.as_tensor(
+                predict_mean(mean_model, t)
             )
-            out.append(
-                ResidualTask(t.name, fold, model.encode(p), model.encode(torch.flip(p, dims=[-2])), a, r)
-            )
+            out.append(ResidualTask(t.name, fold, encode(p), encode(torch.flip(p, dims=[-2])), a, r))
     return out
 
 
 def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, desc: str = "kernel") -> dict:
     """Train ``model.kernel_head`` and ``model.gp`` by per-task NLML on residual tasks.
 
-    One task per optimiser step; features are the frozen fold features, each sample's flip
+    One task per optimiser step; features are the tasks' frozen features, each sample's flip
     drawn at random (vertical-flip augmentation). Stops when the epoch's mean training loss
     has not improved for cfg.patience epochs; the best weights are restored.
     """
@@ -115,7 +121,7 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
             rt = residuals[i]
             flip = (torch.rand(len(rt.residual), generator=gen) < 0.5).unsqueeze(-1)
             feats = torch.where(flip, rt.features_flipped, rt.features)
-            loss = model.gp.neg_log_marginal_likelihood(model.latent(feats, rt.actions), rt.residual)
+            loss = model.gp.neg_log_marginal_likelihood(model.kernel_head(feats, rt.actions), rt.residual)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -130,20 +136,72 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
     return {"history": history, "best_train_nll": stopper.best, "epochs": len(history)}
 
 
+def calibrate_gp(model: DeepGP, residuals: list[ResidualTask], steps: int = 300, lr: float = 0.05) -> dict:
+    """Fit ``model.gp``'s outputscale and noise by the mean per-task NLML on held-out residual
+    tasks (unflipped features), the kernel head and lengthscale fixed. Returns both before/after."""
+    if not residuals:
+        raise ModelError(
+            "no held-out residual tasks to calibrate on: raise calibration_fraction or set it to 0"
+        )
+    gp = model.gp
+    with torch.no_grad():
+        latents = [model.kernel_head(rt.features, rt.actions) for rt in residuals]
+
+    def nll() -> torch.Tensor:
+        return sum(
+            gp.neg_log_marginal_likelihood(z, rt.residual) for z, rt in zip(latents, residuals, strict=True)
+        ) / len(residuals)
+
+    before = {"outputscale": float(gp.outputscale.detach()), "noise": float(gp.noise.detach())}
+    with torch.no_grad():
+        nll_before = float(nll())
+    opt = torch.optim.Adam([gp.covar.raw_outputscale, gp.likelihood.noise_covar.raw_noise], lr=lr)
+    for _ in range(steps):
+        loss = nll()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        nll_after = float(nll())
+    return {
+        "tasks": len(residuals),
+        "before": {**before, "nll": nll_before},
+        "after": {
+            "outputscale": float(gp.outputscale.detach()),
+            "noise": float(gp.noise.detach()),
+            "nll": nll_after,
+        },
+    }
+
+
 def new_model(arch: Architecture, scaling: InputScaling, seed: int) -> DeepGP:
     """A DeepGP with the seeded initialisation shared by every CoDeGa stage."""
     torch.manual_seed(seed)
     return DeepGP(arch, scaling)
 
 
+def calibration_terrains(tasks: list[Task], fraction: float, seed: int) -> set[int]:
+    """Terrain ids held out of kernel-head training for calibration: round(fraction * T) of the
+    T terrains, drawn by ``seed``."""
+    ids = sorted({t.terrain_id for t in tasks})
+    n = round(fraction * len(ids))
+    return {ids[i] for i in np.random.default_rng(seed + 2).permutation(len(ids))[:n]}
+
+
 def train_codega(
     tasks: list[Task], cfg: TrainConfig, arch: Architecture, scaling: InputScaling
 ) -> tuple[DeepGP, dict]:
-    """Run the whole CoDeGa procedure; returns the final model and a report."""
+    """Run the whole CoDeGa procedure; returns the deployed model and a report."""
     materials = training_materials(tasks)
     folds = material_folds(materials, cfg.folds, cfg.seed)
-    residuals: list[ResidualTask] = []
-    report: dict = {"folds": [], "materials": materials}
+    held_out = calibration_terrains(tasks, cfg.calibration_fraction, cfg.seed)
+    report: dict = {
+        "folds": [],
+        "materials": materials,
+        "kernel_design": cfg.kernel_design,
+        "calibration_terrains": sorted(held_out),
+    }
+    fold_models: list[tuple[DeepGP, list[Task]]] = []
     for k, fold in enumerate(folds):
         kernel_set, mean_set = split_fold(tasks, fold)
         if not mean_set:
@@ -152,7 +210,7 @@ def train_codega(
             )
         fold_model = new_model(arch, scaling, cfg.seed)
         fit = fit_mean(fold_model, mean_set, cfg, desc=f"fold {k + 1}/{len(folds)} mean")
-        residuals += residual_tasks(fold_model, kernel_set, k)
+        fold_models.append((fold_model, kernel_set))
         report["folds"].append(
             {
                 "materials": fold,
@@ -163,10 +221,28 @@ def train_codega(
             }
         )
     final = new_model(arch, scaling, cfg.seed)
-    report["kernel"] = fit_kernel(final, residuals, cfg)
-    # Step 4: the final extractor + mean start from the shared initialisation (untouched by
-    # kernel training, which changes only the kernel head and the GP hyper-parameters).
     report["final_mean"] = fit_mean(final, tasks, cfg, desc="final mean")
-    report["residual_tasks"] = len(residuals)
-    final.eval()
-    return final, report
+    if cfg.kernel_design == "final":
+        model = final
+        encoders = [final.encode] * len(folds)
+    else:
+        model = new_model(replace(arch, kernel_folds=len(folds)), scaling, cfg.seed)
+        model.load_state_dict(final.state_dict(), strict=False)
+        for extractor, (fold_model, _) in zip(model.kernel_extractors, fold_models, strict=True):
+            extractor.load_state_dict(fold_model.extractor.state_dict())
+        encoders = [fold_model.encode for fold_model, _ in fold_models]
+    train_res: list[ResidualTask] = []
+    calib_res: list[ResidualTask] = []
+    for k, ((fold_model, kernel_set), encode) in enumerate(zip(fold_models, encoders, strict=True)):
+        train_res += residual_tasks(
+            fold_model, encode, [t for t in kernel_set if t.terrain_id not in held_out], k
+        )
+        calib_res += residual_tasks(
+            fold_model, encode, [t for t in kernel_set if t.terrain_id in held_out], k
+        )
+    report["kernel"] = fit_kernel(model, train_res, cfg)
+    if held_out:
+        report["calibration"] = calibrate_gp(model, calib_res)
+    report["residual_tasks"] = len(train_res) + len(calib_res)
+    model.eval()
+    return model, report

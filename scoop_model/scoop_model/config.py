@@ -16,9 +16,14 @@ FLOAT_RANGES = {
     "lr_cnp": (0.0, 1.0),
     "val_fraction": (0.0, 0.5),
 }
+# Fractions in [low, high) (0 switches the step off).
+FRACTION_RANGES = {
+    "calibration_fraction": (0.0, 0.5),
+}
 INT_RANGES = {
     "seed": (0, 2**32 - 1),
     "patience": (1, 1000),
+    "patience_mean": (1, 1000),
     "max_epochs_mean": (1, 100000),
     "max_epochs_kernel": (1, 100000),
     "max_epochs_cnp": (1, 100000),
@@ -27,13 +32,22 @@ INT_RANGES = {
     "cnp_support": (1, 1000),
     "cnp_val_tasks": (1, 1000),
 }
+# Named choices: the first is the default.
+CHOICES = {
+    "kernel_design": ("final", "fold-average"),
+}
 
 
 def valid_range(name: str) -> str:
-    """The valid range of a numeric field as text, e.g. ``(0, 1]`` or ``1..1000``."""
+    """The valid range of a field as text, e.g. ``(0, 1]``, ``[0, 0.5)``, ``1..1000`` or ``a | b``."""
     if name in FLOAT_RANGES:
         low, high = FLOAT_RANGES[name]
         return f"({low:g}, {high:g}]"
+    if name in FRACTION_RANGES:
+        low, high = FRACTION_RANGES[name]
+        return f"[{low:g}, {high:g})"
+    if name in CHOICES:
+        return " | ".join(CHOICES[name])
     low, high = INT_RANGES[name]
     return f"{low}..{high}"
 
@@ -50,8 +64,18 @@ class TrainConfig:
     rises after 3 epochs and early stopping ends at 1.30-1.36, the posterior stays at the prior:
     no adaptation), at 1e-3 it reaches 0.90 in 60 epochs (seed 2, sim 8c22542 database).
 
-    Raises ModelError naming the field and its valid range (``FLOAT_RANGES``, ``INT_RANGES``)
-    when a value is out of range or of the wrong kind.
+    CoDeGa's kernel design (``kernel_design``, ours; the paper does not say which features the
+    deployed kernel sees, see the README): ``final`` trains the final extractor + mean on all
+    data first and the kernel head on its frozen features with the fold means' residuals;
+    ``fold-average`` keeps the K fold extractors in the model and deploys the average of the K
+    fold kernels, each on its own fold extractor's features. ``calibration_fraction`` of the
+    training terrains (ours) is held out of kernel-head training, and the GP's outputscale and
+    noise are then fitted by marginal likelihood on their residual tasks (0: no such step).
+    ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
+
+    Raises ModelError naming the field and its valid range (``FLOAT_RANGES``,
+    ``FRACTION_RANGES``, ``INT_RANGES``, ``CHOICES``) when a value is out of range or of the
+    wrong kind.
     """
 
     seed: int = 0
@@ -60,6 +84,7 @@ class TrainConfig:
     lr_dkmt: float = 1e-3
     lr_cnp: float = 1e-3
     patience: int = 5
+    patience_mean: int = 5
     val_fraction: float = 0.1
     max_epochs_mean: int = 60
     max_epochs_kernel: int = 60
@@ -68,20 +93,29 @@ class TrainConfig:
     folds: int = 4
     cnp_support: int = 5
     cnp_val_tasks: int = 6
+    kernel_design: str = CHOICES["kernel_design"][0]
+    calibration_fraction: float = 0.2
     progress: bool = True
 
     def __post_init__(self) -> None:
         problems = []
-        for name, (low, high) in FLOAT_RANGES.items():
-            value = getattr(self, name)
-            ok = (
-                isinstance(value, (int, float))
-                and not isinstance(value, bool)
-                and math.isfinite(value)
-                and low < value <= high
-            )
-            if not ok:
-                problems.append(f"{name} must be a number in {valid_range(name)}, got {value!r}")
+        for ranges, inside in (
+            (FLOAT_RANGES, lambda v, low, high: low < v <= high),
+            (FRACTION_RANGES, lambda v, low, high: low <= v < high),
+        ):
+            for name, (low, high) in ranges.items():
+                value = getattr(self, name)
+                ok = (
+                    isinstance(value, (int, float))
+                    and not isinstance(value, bool)
+                    and math.isfinite(value)
+                    and inside(value, low, high)
+                )
+                if not ok:
+                    problems.append(f"{name} must be a number in {valid_range(name)}, got {value!r}")
+        for name, options in CHOICES.items():
+            if getattr(self, name) not in options:
+                problems.append(f"{name} must be one of {valid_range(name)}, got {getattr(self, name)!r}")
         for name, (low, high) in INT_RANGES.items():
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):

@@ -63,26 +63,30 @@ class RBFGP(nn.Module):
         return self.covar.outputscale.reshape(())
 
     def kernel(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        """(A, L), (B, L) -> (A, B) float64: outputscale * exp(-|a - b|^2 / (2 lengthscale^2)).
+        """Latent inputs (A, L) and (B, L), or (G, A, L) and (G, B, L) -> (A, B) float64.
 
-        The RBF of ``self.covar`` (same hyper-parameters) written out, so that a large query
-        set costs one matrix product.
+        outputscale * exp(-|a - b|^2 / (2 lengthscale^2)), averaged over the G groups of latent
+        inputs when there are several (the fold-average kernel: one RBF per fold extractor; each
+        has unit diagonal, so the prior variance stays ``outputscale``). The RBF of
+        ``self.covar`` (same hyper-parameters) written out, so that a large query set costs one
+        matrix product per group.
         """
-        a = a.to(torch.float64) / self.covar.base_kernel.lengthscale.reshape(())
-        b = b.to(torch.float64) / self.covar.base_kernel.lengthscale.reshape(())
-        d2 = (a * a).sum(-1, keepdim=True) - 2.0 * a @ b.T + (b * b).sum(-1).unsqueeze(0)
-        return self.outputscale * torch.exp(-0.5 * d2.clamp_min(0.0))
+        ls = self.covar.base_kernel.lengthscale.reshape(())
+        a = (a if a.dim() == 3 else a.unsqueeze(0)).to(torch.float64) / ls
+        b = (b if b.dim() == 3 else b.unsqueeze(0)).to(torch.float64) / ls
+        d2 = (a * a).sum(-1, keepdim=True) - 2.0 * a @ b.transpose(-1, -2) + (b * b).sum(-1).unsqueeze(-2)
+        return self.outputscale * torch.exp(-0.5 * d2.clamp_min(0.0)).mean(0)
 
     def train_covariance(self, z: torch.Tensor) -> torch.Tensor:
-        """(S, L) latent inputs -> (S, S) float64 covariance of noisy observations."""
-        z = z.to(torch.float64)
-        k = self.covar(z, z).to_dense()
-        return k + self.noise * torch.eye(z.shape[0], dtype=torch.float64, device=z.device)
+        """(S, L) or (G, S, L) latent inputs -> (S, S) float64 covariance of noisy observations."""
+        k = self.kernel(z, z)
+        return k + self.noise * torch.eye(k.shape[0], dtype=torch.float64, device=k.device)
 
     def neg_log_marginal_likelihood(self, z: torch.Tensor, residual: torch.Tensor) -> torch.Tensor:
         """Negative log marginal likelihood per point of one task.
 
-        z: (n, L) latent inputs; residual: (n,) observations minus prior mean. Returns a scalar.
+        z: (n, L) or (G, n, L) latent inputs; residual: (n,) observations minus prior mean.
+        Returns a scalar.
         """
         residual = residual.to(torch.float64)
         n = residual.shape[0]
@@ -96,13 +100,14 @@ class RBFGP(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Posterior of the latent residual at the queries given noisy support residuals.
 
-        z_query: (N, L); z_support: (S, L), S may be 0; residual_support: (S,).
+        z_query: (N, L) or (G, N, L); z_support: (S, L) or (G, S, L), S may be 0;
+        residual_support: (S,).
         Returns mean (N,) and variance of the latent function (N,), float64. Add ``noise``
         for the variance of a new observation.
         """
         zq = z_query.to(torch.float64)
-        prior_var = self.outputscale.expand(zq.shape[0]).clone()
-        if z_support.shape[0] == 0:
+        prior_var = self.outputscale.expand(zq.shape[-2]).clone()
+        if z_support.shape[-2] == 0:
             return torch.zeros_like(prior_var), prior_var
         zs = z_support.to(torch.float64)
         chol = safe_cholesky(self.train_covariance(zs))
@@ -117,7 +122,12 @@ class RBFGP(nn.Module):
 class DeepGP(nn.Module):
     """Shared CNN + deep mean head + deep kernel head + RBF GP.
 
-    Used by CoDeGa, DKMT and (mean only) the non-adaptive baseline.
+    Used by CoDeGa, DKMT and (mean only) the non-adaptive baseline. With
+    ``arch.kernel_folds`` = K > 0 the model also keeps K frozen fold extractors (CoDeGa's
+    ``fold-average`` kernel design): ``encode`` returns the mean extractor's F features followed
+    by each fold extractor's F features, (B, (K + 1) F); the mean reads the first block and the
+    kernel is the average of the K fold kernels, fold k's head input being fold extractor k's
+    block. With K = 0 the kernel reads the mean extractor's features.
     """
 
     method = "deep_gp"
@@ -128,21 +138,41 @@ class DeepGP(nn.Module):
         self.scaling = scaling
         in_dim = arch.feature_dim + arch.action_dim
         self.extractor = FeatureExtractor(arch, scaling)
+        self.kernel_extractors = nn.ModuleList(
+            FeatureExtractor(arch, scaling) for _ in range(arch.kernel_folds)
+        )
         self.mean_head = Head(in_dim, arch.head_hidden, 1)
         self.kernel_head = Head(in_dim, arch.head_hidden, arch.kernel_dim)
         self.gp = RBFGP()
 
+    @property
+    def feature_width(self) -> int:
+        """Columns of ``encode``'s output: (K + 1) F."""
+        return self.arch.feature_dim * (1 + len(self.kernel_extractors))
+
     def encode(self, patches: torch.Tensor) -> torch.Tensor:
-        """(B, C, H, W) patches -> (B, F) CNN features."""
-        return self.extractor(patches)
+        """(B, C, H, W) patches -> (B, (K + 1) F) CNN features (see the class docstring)."""
+        feats = self.extractor(patches)
+        if not len(self.kernel_extractors):
+            return feats
+        return torch.cat([feats, *(e(patches) for e in self.kernel_extractors)], dim=-1)
+
+    def kernel_features(self, features: torch.Tensor) -> list[torch.Tensor]:
+        """``encode`` output (B, (K + 1) F) -> the G kernel inputs' feature blocks, each (B, F):
+        the K fold extractors' blocks, or (K = 0) the mean extractor's features."""
+        f = self.arch.feature_dim
+        if not len(self.kernel_extractors):
+            return [features[..., :f]]
+        return [features[..., f * (k + 1) : f * (k + 2)] for k in range(len(self.kernel_extractors))]
 
     def mean(
         self, features: torch.Tensor, actions: torch.Tensor, index: torch.Tensor | None = None
     ) -> torch.Tensor:
-        """(B, F), (B, 2) -> (B,) prior mean (normalised volume).
+        """(B, (K + 1) F), (B, 2) -> (B,) prior mean (normalised volume).
 
-        With ``index`` (N,): features are (P, F) distinct rows and row i uses features[index[i]].
+        With ``index`` (N,): features are (P, .) distinct rows and row i uses features[index[i]].
         """
+        features = features[..., : self.arch.feature_dim]
         if index is None:
             return self.mean_head(features, actions).squeeze(-1)
         return self.mean_head.forward_indexed(features, index, actions).squeeze(-1)
@@ -150,10 +180,13 @@ class DeepGP(nn.Module):
     def latent(
         self, features: torch.Tensor, actions: torch.Tensor, index: torch.Tensor | None = None
     ) -> torch.Tensor:
-        """(B, F), (B, 2) -> (B, L) kernel inputs (``index`` as in ``mean``)."""
+        """(B, (K + 1) F), (B, 2) -> (G, B, L) kernel inputs, one group per fold kernel (G = K,
+        or 1 when K = 0); ``index`` as in ``mean``."""
         if index is None:
-            return self.kernel_head(features, actions)
-        return self.kernel_head.forward_indexed(features, index, actions)
+            return torch.stack([self.kernel_head(f, actions) for f in self.kernel_features(features)])
+        return torch.stack(
+            [self.kernel_head.forward_indexed(f, index, actions) for f in self.kernel_features(features)]
+        )
 
     def predict(
         self,
@@ -166,14 +199,15 @@ class DeepGP(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Predictive mean and variance of a new observation (normalised units, float64).
 
-        features_q (N, F), actions_q (N, 2); support features_s (S, F), actions_s (S, 2),
-        y_s (S,) normalised volumes, S >= 0. With ``index_q`` (N,), features_q holds (P, F)
-        distinct rows and query i uses row index_q[i]. No hyperparameter is refitted.
+        features_q (N, W), actions_q (N, 2); support features_s (S, W), actions_s (S, 2),
+        y_s (S,) normalised volumes, S >= 0; W = ``feature_width`` (``encode``'s output).
+        With ``index_q`` (N,), features_q holds (P, W) distinct rows and query i uses row
+        index_q[i]. No hyperparameter is refitted.
         """
         m_q = self.mean(features_q, actions_q, index_q).to(torch.float64)
         z_q = self.latent(features_q, actions_q, index_q)
         if features_s.shape[0] == 0:
-            z_s = z_q[:0]
+            z_s = z_q[:, :0]
             r_s = m_q[:0]
         else:
             z_s = self.latent(features_s, actions_s)
@@ -195,6 +229,10 @@ class MeanOnly(nn.Module):
         self.extractor = FeatureExtractor(arch, scaling)
         self.mean_head = Head(in_dim, arch.head_hidden, 1)
         self.register_buffer("residual_var", torch.tensor(1.0, dtype=torch.float64))
+
+    @property
+    def feature_width(self) -> int:
+        return self.arch.feature_dim
 
     def encode(self, patches: torch.Tensor) -> torch.Tensor:
         return self.extractor(patches)

@@ -8,7 +8,10 @@ recorded volume is the reward; adaptive models pick by UCB (mean + 2 std) given 
 far, the non-adaptive mean greedily; a trial ends when the reward reaches B, the terrain's
 5th-largest volume. Average and maximum attempts over terrains (Single Cardboard Sheet and
 any terrain whose 5th-largest volume is below 1 cm^3 excluded as not scoopable) and seeds.
-Also the distribution of the per-terrain MAE reduction from 0 to 10 shots (PNG). Volumes are reported in cm^3.
+Calibration (same draws as Table I): mean squared standardised error z^2 = ((y - mean) / std)^2
+over the query set (1 when the std is right), and the share of the 5 largest query samples
+within mean +- 2 std, at 0/5/10 shots. Also the distribution of the per-terrain MAE reduction
+from 0 to 10 shots (PNG). Volumes are reported in cm^3.
 
 Example: ``scoop_evaluate --data runs/test --models runs/models/codega_s0 runs/models/codega_s1 ...
 --out scoop_model/results``; models are grouped by the method in their header.
@@ -51,10 +54,11 @@ def deployment_excluded(task: Task) -> bool:
 
 
 def prediction_errors(model: LoadedModel, task: Task, draws: int, seed: int) -> dict[int, np.ndarray]:
-    """Per shot count: (draws, 2) of [MAE on query, MAE on the 5 largest query samples], m^3."""
+    """Per shot count: (draws, 4) of [MAE on query (m^3), MAE on the 5 largest query samples
+    (m^3), mean z^2 on query, share of the 5 largest query samples within mean +- 2 std]."""
     rng = np.random.default_rng(seed + 104729 * task.terrain_id)
     feats = model.encode(task.patches)
-    out = {k: np.zeros((draws, 2)) for k in SHOTS}
+    out = {k: np.zeros((draws, 4)) for k in SHOTS}
     n = len(task)
     n_query = min(QUERY, n - max(SHOTS))
     if n_query < TOP:
@@ -65,7 +69,7 @@ def prediction_errors(model: LoadedModel, task: Task, draws: int, seed: int) -> 
         top = query[np.argsort(task.volume[query])[-TOP:]]
         for k in SHOTS:
             s = pool[:k]
-            mean, _ = model.predict(
+            mean, std = model.predict(
                 feats[query],
                 task.depth[query],
                 task.stiffness[query],
@@ -75,7 +79,9 @@ def prediction_errors(model: LoadedModel, task: Task, draws: int, seed: int) -> 
                 task.volume[s],
             )
             err = np.abs(mean - task.volume[query])
-            out[k][d] = [err.mean(), err[np.isin(query, top)].mean()]
+            z = err / np.maximum(std, 1e-12)
+            is_top = np.isin(query, top)
+            out[k][d] = [err.mean(), err[is_top].mean(), np.mean(z**2), np.mean(z[is_top] <= 2.0)]
     return out
 
 
@@ -117,13 +123,17 @@ def evaluate(
             errs = prediction_errors(m, t, draws, seed)
             mae = {k: float(errs[k][:, 0].mean()) for k in SHOTS}
             top = {k: float(errs[k][:, 1].mean()) for k in SHOTS}
+            z2 = {k: float(errs[k][:, 2].mean()) for k in SHOTS}
+            cover = {k: float(errs[k][:, 3].mean()) for k in SHOTS}
             attempts = None if deployment_excluded(t) else deployment_attempts(m, t)
-            row["terrains"].append({"terrain": t.name, "mae": mae, "top": top, "attempts": attempts})
+            row["terrains"].append(
+                {"terrain": t.name, "mae": mae, "top": top, "z2": z2, "cover": cover, "attempts": attempts}
+            )
         per_model.append(row)
     by_method: dict[str, list] = defaultdict(list)
     for r in per_model:
         by_method[r["method"]].append(r)
-    table1, table2, reductions = [], [], {}
+    table1, table2, calibration, reductions = [], [], [], {}
     for method, rows in by_method.items():
         ter = [t for r in rows for t in r["terrains"]]
         table1.append(
@@ -132,6 +142,14 @@ def evaluate(
                 "seeds": len(rows),
                 **{f"{k}-shot": CM3 * float(np.mean([t["mae"][k] for t in ter])) for k in SHOTS},
                 **{f"{k}-shot*": CM3 * float(np.mean([t["top"][k] for t in ter])) for k in SHOTS},
+            }
+        )
+        calibration.append(
+            {
+                "method": LABELS.get(method, method),
+                "seeds": len(rows),
+                **{f"z2 {k}-shot": float(np.mean([t["z2"][k] for t in ter])) for k in SHOTS},
+                **{f"cover {k}-shot*": 100.0 * float(np.mean([t["cover"][k] for t in ter])) for k in SHOTS},
             }
         )
         att = [t["attempts"] for t in ter if t["attempts"] is not None]
@@ -151,6 +169,7 @@ def evaluate(
         "per_model": per_model,
         "table1": table1,
         "table2": table2,
+        "calibration": calibration,
         "reductions": reductions,
         "table2_excluded": excluded,
     }
@@ -166,17 +185,25 @@ def write_outputs(result: dict, out: Path, command: str) -> str:
     out.mkdir(parents=True, exist_ok=True)
     c1 = ["method", "seeds", *[f"{k}-shot" for k in SHOTS], *[f"{k}-shot*" for k in SHOTS]]
     c2 = ["method", "seeds", "avg_attempts", "max_attempts"]
+    c3 = ["method", "seeds", *[f"z2 {k}-shot" for k in SHOTS], *[f"cover {k}-shot*" for k in SHOTS]]
     f1 = {c: ".1f" for c in c1[2:]}
     md = (
         "## Table I: prediction MAE (cm^3); * = MAE on the 5 largest query samples\n\n"
         + markdown(result["table1"], c1, f1)
         + "\n## Table II: simulated deployment, attempts to reach the 5th-largest volume\n\n"
         + markdown(result["table2"], c2, {"avg_attempts": ".1f"})
+        + "\n## Calibration: mean z^2 on the query set (1 = right std); % of the 5 largest within "
+        "mean +- 2 std (*)\n\n"
+        + markdown(result["calibration"], c3, {**{c: ".2f" for c in c3[2:5]}, **{c: ".0f" for c in c3[5:]}})
     )
     if result.get("table2_excluded"):
         md += "\nLeft out of Table II (not scoopable): " + ", ".join(result["table2_excluded"]) + "\n"
     (out / "tables.md").write_text(f"Command: `{command}`\n\n" + md)
-    for name, rows, cols in (("table1.csv", result["table1"], c1), ("table2.csv", result["table2"], c2)):
+    for name, rows, cols in (
+        ("table1.csv", result["table1"], c1),
+        ("table2.csv", result["table2"], c2),
+        ("calibration.csv", result["calibration"], c3),
+    ):
         with open(out / name, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=cols)
             w.writeheader()
@@ -190,6 +217,8 @@ def write_outputs(result: dict, out: Path, command: str) -> str:
                 "terrain",
                 *[f"mae_{k}" for k in SHOTS],
                 *[f"top_{k}" for k in SHOTS],
+                *[f"z2_{k}" for k in SHOTS],
+                *[f"cover_{k}" for k in SHOTS],
                 "attempts",
             ]
         )
@@ -202,6 +231,8 @@ def write_outputs(result: dict, out: Path, command: str) -> str:
                         t["terrain"],
                         *[CM3 * t["mae"][k] for k in SHOTS],
                         *[CM3 * t["top"][k] for k in SHOTS],
+                        *[t["z2"][k] for k in SHOTS],
+                        *[t["cover"][k] for k in SHOTS],
                         t["attempts"],
                     ]
                 )
@@ -238,7 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", required=True, help="test database (Parquet file/directory or Arrow directory)")
     ap.add_argument("--models", nargs="+", required=True, help="model paths (header .json or stem)")
     ap.add_argument(
-        "--out", required=True, help="directory for tables.md, CSVs, results.json, mae_reduction.png"
+        "--out",
+        required=True,
+        help="directory for tables.md, table1/table2/calibration/per_terrain CSVs, results.json, mae_reduction.png",
     )
     ap.add_argument("--draws", type=int, default=10, help="random query/support draws per terrain")
     ap.add_argument("--seed", type=int, default=0)

@@ -14,7 +14,11 @@ from torch import nn
 
 @dataclass(frozen=True)
 class Architecture:
-    """Sizes of the networks (saved in every model header)."""
+    """Sizes of the networks (saved in every model header).
+
+    ``kernel_folds``: fold extractors a DeepGP keeps for its kernel (CoDeGa's fold-average
+    design), 0 when the kernel reads the mean's extractor.
+    """
 
     channels: int = 4
     patch_size: int = 32
@@ -24,6 +28,7 @@ class Architecture:
     kernel_dim: int = 16
     cnp_representation: int = 64
     action_dim: int = 2
+    kernel_folds: int = 0
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -39,7 +39,7 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
     """Train ``model.extractor`` and ``model.mean_head`` by MSE on all samples of ``tasks``.
 
     10 % of the samples (cfg.val_fraction) are held out; training stops when the validation
-    MSE has not improved for cfg.patience epochs and the best weights are restored.
+    MSE has not improved for cfg.patience_mean epochs and the best weights are restored.
     Augmentation: vertical flip, hue jitter, depth noise. Returns the history and the best
     validation MSE (normalised units).
     """
@@ -55,7 +55,7 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
     y = normalise_volume(vol, model.scaling)
     params = list(model.extractor.parameters()) + list(model.mean_head.parameters())
     opt = torch.optim.Adam(params, lr=cfg.lr_mean)
-    stopper = EarlyStopping(cfg.patience, 1e-6, model.state_dict, model.load_state_dict)
+    stopper = EarlyStopping(cfg.patience_mean, 1e-6, model.state_dict, model.load_state_dict)
     history: list[dict] = []
     bar = tqdm(range(cfg.max_epochs_mean), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:

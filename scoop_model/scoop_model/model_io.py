@@ -130,7 +130,7 @@ class LoadedModel:
         with torch.inference_mode():
             x = torch.as_tensor(np.ascontiguousarray(patches, dtype=np.float32))
             if len(x) == 0:
-                return torch.zeros(0, self.module.arch.feature_dim)
+                return torch.zeros(0, getattr(self.module, "feature_width", self.module.arch.feature_dim))
             return torch.cat([self.module.encode(x[i : i + batch]) for i in range(0, len(x), batch)])
 
     def actions(self, depth_m: np.ndarray, stiffness: np.ndarray) -> torch.Tensor:

@@ -18,7 +18,7 @@ import torch
 
 from scoop_model.cnp import train_cnp
 from scoop_model.codega import train_codega
-from scoop_model.config import TrainConfig, valid_range
+from scoop_model.config import CHOICES, TrainConfig, valid_range
 from scoop_model.dataset import load_tasks, spec_from_json, spec_to_json
 from scoop_model.dkmt import train_dkmt
 from scoop_model.errors import ModelError
@@ -40,12 +40,24 @@ HYPER_PARAMETERS = {
     "lr_kernel": (float, "Adam lr of CoDeGa's deep kernel (paper 1e-2)"),
     "lr_dkmt": (float, "Adam lr of DKMT's joint training (paper 1e-2, diverges here; see README)"),
     "lr_cnp": (float, "Adam lr of the CNP"),
-    "patience": (int, "early-stopping patience in epochs (paper 5)"),
+    "patience": (int, "early-stopping patience in epochs of the kernel, DKMT and CNP (paper 5)"),
+    "patience_mean": (int, "early-stopping patience in epochs of every deep-mean fit (paper 5)"),
     "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
     "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
     "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
     "max_epochs_cnp": (int, "epoch cap of the CNP"),
     "batch_size": (int, "deep mean minibatch size"),
+    "kernel_design": (
+        str,
+        "CoDeGa kernel: 'final' = head trained on the final extractor's frozen features with the fold "
+        "means' residuals (one CNN pass); 'fold-average' = the K fold extractors kept, the average of "
+        "the K fold kernels (K + 1 CNN passes a patch)",
+    ),
+    "calibration_fraction": (
+        float,
+        "CoDeGa: share of training terrains held out of kernel-head training, on whose residuals the "
+        "outputscale and noise are fitted by marginal likelihood (0 = no such step)",
+    ),
 }
 
 
@@ -95,6 +107,7 @@ def parser() -> argparse.ArgumentParser:
             "--" + name.replace("_", "-"),
             type=kind,
             default=getattr(TrainConfig, name),
+            choices=CHOICES.get(name),
             help=f"{text}; {valid_range(name)}; default %(default)s",
         )
     ap.add_argument(

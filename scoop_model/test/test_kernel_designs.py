@@ -1,0 +1,186 @@
+"""CoDeGa's kernel designs: the deployed kernel reads features of the weights its training read;
+the fold-average kernel; the held-out calibration of outputscale and noise; its figures in
+scoop_evaluate."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from scoop_model import codega, evaluate
+from scoop_model.config import CHOICES, TrainConfig
+from scoop_model.deep_gp import RBFGP, DeepGP, MeanOnly
+from scoop_model.errors import ModelError
+from scoop_model.features import Architecture, InputScaling
+from scoop_model.model_io import LoadedModel, load_model, save_model
+from scoop_model.scoring import Scorer, ScoreRequest
+from scoop_model.train import parser, scaling_for
+
+
+@pytest.fixture(scope="module", params=CHOICES["kernel_design"])
+def trained_design(request, train_tasks, tmp_path_factory):
+    """(design, the residual tasks its kernel head was trained on, the saved and reloaded model)."""
+    seen: list = []
+    original = codega.fit_kernel
+
+    def recording(model, residuals, cfg, desc="kernel"):
+        seen.extend(residuals)
+        return original(model, residuals, cfg, desc)
+
+    cfg = TrainConfig(
+        seed=0, progress=False, max_epochs_mean=2, max_epochs_kernel=2, kernel_design=request.param
+    )
+    codega.fit_kernel = recording
+    try:
+        module, report = codega.train_codega(train_tasks, cfg, Architecture(), scaling_for(train_tasks))
+    finally:
+        codega.fit_kernel = original
+    assert report["kernel_design"] == request.param
+    path = tmp_path_factory.mktemp(request.param) / "codega"
+    save_model(module, "codega", path, {"spec": {}}, {"report": {}})
+    return request.param, seen, load_model(path)
+
+
+def test_the_deployed_kernel_reads_the_features_it_was_trained_on(trained_design, train_tasks):
+    """At scoring time (Scorer, saved model) the kernel head's inputs, for query and support
+    patches, equal bit for bit the frozen features its training used for the same patches."""
+    design, residuals, loaded = trained_design
+    folds = loaded.module.arch.kernel_folds
+    assert folds == (0 if design == "final" else 4)
+    fed: list[torch.Tensor] = []
+    head = loaded.module.kernel_head
+    plain, indexed = head.forward, head.forward_indexed
+
+    def record_plain(features, actions):
+        fed.append(features.clone())
+        return plain(features, actions)
+
+    def record_indexed(features, index, actions):
+        fed.append(features.clone())
+        return indexed(features, index, actions)
+
+    head.forward, head.forward_indexed = record_plain, record_indexed
+    scorer = Scorer({"m": loaded}, "m")
+    by_name = {t.name: t for t in train_tasks}
+    checked = 0
+    try:
+        for t in train_tasks[:5]:
+            n = len(t)
+            fed.clear()
+            scorer.score(
+                ScoreRequest(
+                    np.arange(n), t.depth, t.stiffness, t.patches, "m", "", t.patches[:7], t.depth[:7],
+                    t.stiffness[:7], t.volume[:7],
+                )
+            )  # fmt: skip
+            groups = max(folds, 1)
+            assert len(fed) == 2 * groups  # query groups, then support groups
+            for rt in (r for r in residuals if r.name == t.name):
+                g = rt.fold if folds else 0
+                assert torch.equal(fed[g], rt.features), (design, t.name, rt.fold)
+                assert torch.equal(fed[groups + g], rt.features[:7])
+                checked += 1
+    finally:
+        del head.forward, head.forward_indexed
+    assert checked >= 5 and set(by_name) >= {r.name for r in residuals}
+
+
+def test_fold_average_kernel_is_the_mean_of_the_fold_kernels():
+    gp = RBFGP()
+    gp.covar.outputscale = 1.7
+    gen = torch.Generator().manual_seed(3)
+    a, b = torch.randn(3, 5, 4, generator=gen), torch.randn(3, 6, 4, generator=gen)
+    expected = sum(gp.kernel(a[g], b[g]) for g in range(3)) / 3
+    torch.testing.assert_close(gp.kernel(a, b), expected)
+    assert torch.allclose(torch.diagonal(gp.kernel(a, a)), torch.tensor(1.7, dtype=torch.float64))
+    # One group in 3-D is the single kernel.
+    mean2, var2 = gp.posterior(a[0], b[0], torch.ones(6))
+    mean3, var3 = gp.posterior(a[:1], b[:1], torch.ones(6))
+    torch.testing.assert_close((mean2, var2), (mean3, var3))
+
+
+def test_fold_average_model_keeps_k_extractors_and_saves_them(tmp_path):
+    torch.manual_seed(0)
+    arch = Architecture(kernel_folds=3)
+    module = DeepGP(arch, InputScaling()).eval()
+    for e in module.kernel_extractors:
+        torch.nn.init.normal_(e.fc[1].weight)  # distinct extractors
+    save_model(module, "codega", tmp_path / "m", {"spec": {}}, {})
+    loaded = load_model(tmp_path / "m")
+    patches = np.random.default_rng(0).uniform(0, 1, (9, 4, 32, 32)).astype(np.float32)
+    feats = loaded.encode(patches)
+    assert feats.shape == (9, 4 * arch.feature_dim)
+    assert loaded.encode(patches[:0]).shape == (0, 4 * arch.feature_dim)
+    blocks = loaded.module.kernel_features(feats)
+    for e, block in zip(module.kernel_extractors, blocks, strict=True):
+        with torch.no_grad():
+            assert torch.equal(block, e(torch.as_tensor(patches)))
+    assert loaded.module.latent(feats, torch.zeros(9, 2)).shape == (3, 9, arch.kernel_dim)
+
+
+def test_calibration_recovers_outputscale_and_noise_on_held_out_tasks():
+    """Residuals drawn from a GP with outputscale 2 and noise 0.3 on the head's latents:
+    calibration from 0.5 / 0.1 gets within 25 % of both and lowers the NLL."""
+    torch.manual_seed(0)
+    model = DeepGP(Architecture(), InputScaling()).eval()
+    truth = RBFGP()
+    truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
+    truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
+    gen = torch.Generator().manual_seed(1)
+    tasks = []
+    for i in range(30):
+        feats = torch.randn(40, 64, generator=gen).abs()
+        actions = torch.randn(40, 2, generator=gen)
+        with torch.no_grad():
+            cov = truth.train_covariance(model.kernel_head(feats, actions))
+        chol = torch.linalg.cholesky(cov)
+        r = chol @ torch.randn(40, generator=gen, dtype=torch.float64)
+        tasks.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r))
+    report = codega.calibrate_gp(model, tasks)
+    assert report["after"]["nll"] < report["before"]["nll"]
+    assert report["after"]["outputscale"] == pytest.approx(2.0, rel=0.25)
+    assert report["after"]["noise"] == pytest.approx(0.3, rel=0.25)
+    with pytest.raises(ModelError, match="calibration_fraction"):
+        codega.calibrate_gp(model, [])
+
+
+def test_calibration_terrains_are_a_seeded_share():
+    class T:
+        def __init__(self, i):
+            self.terrain_id = i
+
+    ts = [T(i) for i in range(20)]
+    held = codega.calibration_terrains(ts, 0.2, 5)
+    assert len(held) == 4 and held == codega.calibration_terrains(ts, 0.2, 5)
+    assert codega.calibration_terrains(ts, 0.0, 5) == set()
+
+
+def test_kernel_design_is_checked_and_offered_by_scoop_train():
+    with pytest.raises(ModelError, match=r"kernel_design must be one of final \| fold-average, got 'mean'"):
+        TrainConfig(kernel_design="mean")
+    with pytest.raises(ModelError, match=r"calibration_fraction must be a number in \[0, 0.5\)"):
+        TrainConfig(calibration_fraction=0.5)
+    text = parser().format_help()
+    assert "--kernel-design {final,fold-average}" in text and "--calibration-fraction" in text
+    assert parser().parse_args(["--method", "codega", "--data", "d", "--out", "o"]).kernel_design == (
+        TrainConfig.kernel_design
+    )
+
+
+def test_evaluate_calibration_figures_follow_the_std(train_tasks):
+    """z^2 scales as 1 / variance and the 2-std coverage of the 5 largest grows with the std."""
+    torch.manual_seed(0)
+    module = MeanOnly(Architecture(), scaling_for(train_tasks)).eval()
+    model = LoadedModel("mean", "mean", {}, module)
+    t = train_tasks[0]
+    module.residual_var.fill_(1.0)
+    wide = evaluate.prediction_errors(model, t, draws=3, seed=0)
+    module.residual_var.fill_(0.25)
+    narrow = evaluate.prediction_errors(model, t, draws=3, seed=0)
+    for k in evaluate.SHOTS:
+        np.testing.assert_allclose(narrow[k][:, 2], 4.0 * wide[k][:, 2])
+        assert np.all(narrow[k][:, 3] <= wide[k][:, 3]) and np.all(
+            (0 <= wide[k][:, 3]) & (wide[k][:, 3] <= 1)
+        )
+        np.testing.assert_array_equal(narrow[k][:, :2], wide[k][:, :2])
