@@ -6,6 +6,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from scoop_model.errors import ModelError
+from scoop_model.features import VOLUME_TRANSFORMS
 
 # Valid ranges (low, high). Learning rates and the validation fraction are floats in
 # (low, high]; everything else is a whole number in low..high.
@@ -35,6 +36,7 @@ INT_RANGES = {
 # Named choices: the first is the default.
 CHOICES = {
     "kernel_design": ("final", "fold-average"),
+    "volume_transform": VOLUME_TRANSFORMS,
 }
 
 
@@ -72,6 +74,8 @@ class TrainConfig:
     training terrains (ours) is held out of kernel-head training, and the GP's outputscale and
     noise are then fitted by marginal likelihood on their residual tasks (0: no such step).
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
+    ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
+    square root of the volume (``features.InputScaling``).
 
     Raises ModelError naming the field and its valid range (``FLOAT_RANGES``,
     ``FRACTION_RANGES``, ``INT_RANGES``, ``CHOICES``) when a value is out of range or of the
@@ -94,6 +98,7 @@ class TrainConfig:
     cnp_support: int = 5
     cnp_val_tasks: int = 6
     kernel_design: str = CHOICES["kernel_design"][0]
+    volume_transform: str = CHOICES["volume_transform"][0]
     calibration_fraction: float = 0.2
     progress: bool = True
 

@@ -8,8 +8,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
 import torch
 from torch import nn
+
+from scoop_model.errors import ModelError
+
+VOLUME_TRANSFORMS = ("none", "sqrt")
 
 
 @dataclass(frozen=True)
@@ -45,8 +50,10 @@ class InputScaling:
 
     Patch RGB in [0, 1] is centred at 0.5; the depth channel (m, relative to the start
     surface) is divided by ``patch_depth_scale``. Scoop depth (m) is centred and scaled;
-    stiffness 0/1 becomes -1/+1. Volumes (m^3) are standardised with ``volume_mean`` and
-    ``volume_std`` from the training data.
+    stiffness 0/1 becomes -1/+1. Volumes (m^3) are mapped by ``volume_transform`` (``none``:
+    the volume; ``sqrt``: its square root, m^1.5) and standardised with ``volume_mean`` and
+    ``volume_std`` (of the transformed training volumes): the model's target. Its Gaussian
+    predictions are turned back into a mean and std in m^3 by ``from_target``.
     """
 
     patch_depth_scale: float = 0.05
@@ -55,6 +62,34 @@ class InputScaling:
     volume_mean: float = 0.0
     volume_std: float = 1.0e-5
     extra: dict = field(default_factory=dict)
+    volume_transform: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.volume_transform not in VOLUME_TRANSFORMS:
+            raise ModelError(
+                f"volume_transform must be one of {' | '.join(VOLUME_TRANSFORMS)}, got {self.volume_transform!r}"
+            )
+
+    def transformed(self, volume_m3: np.ndarray) -> np.ndarray:
+        """(N,) m^3 -> (N,) float64 transformed volume (before standardising)."""
+        v = np.asarray(volume_m3, dtype=np.float64)
+        return np.sqrt(np.maximum(v, 0.0)) if self.volume_transform == "sqrt" else v
+
+    def to_target(self, volume_m3: np.ndarray) -> np.ndarray:
+        """(N,) m^3 -> (N,) float64 standardised model target."""
+        return (self.transformed(volume_m3) - self.volume_mean) / self.volume_std
+
+    def from_target(self, mean: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gaussian N(mean, var) on the standardised target, (N,) each -> (mean, std) in m^3.
+
+        ``sqrt``: u = sqrt(volume) ~ N(m, s^2) gives E[u^2] = m^2 + s^2 and
+        Var[u^2] = 4 m^2 s^2 + 2 s^4 (moment matching: a std that grows with the volume).
+        """
+        m = np.asarray(mean, dtype=np.float64) * self.volume_std + self.volume_mean
+        s2 = np.asarray(var, dtype=np.float64) * self.volume_std**2
+        if self.volume_transform == "sqrt":
+            return m * m + s2, np.sqrt(4.0 * m * m * s2 + 2.0 * s2 * s2)
+        return m, np.sqrt(s2)
 
     def to_json(self) -> dict:
         return asdict(self)

@@ -15,8 +15,8 @@ from scoop_model.tasks import Task, concat
 
 
 def normalise_volume(volume_m3: np.ndarray, scaling: InputScaling) -> torch.Tensor:
-    """(N,) m^3 -> (N,) float32 standardised volume."""
-    return torch.as_tensor((volume_m3 - scaling.volume_mean) / scaling.volume_std, dtype=torch.float32)
+    """(N,) m^3 -> (N,) float32 standardised model target (``InputScaling.to_target``)."""
+    return torch.as_tensor(scaling.to_target(volume_m3), dtype=torch.float32)
 
 
 def predict_mean(model: nn.Module, task: Task, batch: int = 512) -> np.ndarray:

@@ -159,7 +159,7 @@ class LoadedModel:
         """
         idx = None if index_q is None else torch.as_tensor(np.asarray(index_q), dtype=torch.long)
         sc = self.module.scaling
-        y_s = torch.as_tensor((np.asarray(volume_s, dtype=np.float64) - sc.volume_mean) / sc.volume_std)
+        y_s = torch.as_tensor(sc.to_target(volume_s))
         with torch.inference_mode():
             mean, var = self.module.predict(
                 features_q,
@@ -169,6 +169,4 @@ class LoadedModel:
                 y_s,
                 idx,
             )
-        mean = mean.numpy() * sc.volume_std + sc.volume_mean
-        std = np.sqrt(var.numpy()) * sc.volume_std
-        return mean, std
+        return sc.from_target(mean.numpy(), var.numpy())

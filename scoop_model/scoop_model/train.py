@@ -12,6 +12,7 @@ import json
 import shlex
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -53,6 +54,11 @@ HYPER_PARAMETERS = {
         "means' residuals (one CNN pass); 'fold-average' = the K fold extractors kept, the average of "
         "the K fold kernels (K + 1 CNN passes a patch)",
     ),
+    "volume_transform": (
+        str,
+        "model target: 'none' = the volume, 'sqrt' = its square root (a predicted std in m^3 that "
+        "grows with the volume)",
+    ),
     "calibration_fraction": (
         float,
         "CoDeGa: share of training terrains held out of kernel-head training, on whose residuals the "
@@ -61,10 +67,11 @@ HYPER_PARAMETERS = {
 }
 
 
-def scaling_for(tasks: list[Task]) -> InputScaling:
-    """Input scaling with the volume standardisation of the training data."""
-    vol = concat(tasks)[3]
-    return InputScaling(volume_mean=float(vol.mean()), volume_std=float(max(vol.std(), 1e-9)))
+def scaling_for(tasks: list[Task], volume_transform: str = "none") -> InputScaling:
+    """Input scaling with the standardisation of the training data's transformed volumes."""
+    plain = InputScaling(volume_transform=volume_transform)
+    vol = plain.transformed(concat(tasks)[3])
+    return replace(plain, volume_mean=float(vol.mean()), volume_std=float(max(vol.std(), 1e-9)))
 
 
 def data_fingerprint(path: str) -> str:
@@ -88,7 +95,7 @@ def train(
     )
     torch.manual_seed(cfg.seed)
     t0 = time.perf_counter()
-    module, report = TRAINERS[method](tasks, cfg, arch, scaling_for(tasks))
+    module, report = TRAINERS[method](tasks, cfg, arch, scaling_for(tasks, cfg.volume_transform))
     report["wall_time_s"] = time.perf_counter() - t0
     return module, report
 

@@ -163,6 +163,7 @@ def test_kernel_design_is_checked_and_offered_by_scoop_train():
         TrainConfig(calibration_fraction=0.5)
     text = parser().format_help()
     assert "--kernel-design {final,fold-average}" in text and "--calibration-fraction" in text
+    assert "--volume-transform {none,sqrt}" in text and "--patience-mean" in text
     assert parser().parse_args(["--method", "codega", "--data", "d", "--out", "o"]).kernel_design == (
         TrainConfig.kernel_design
     )
@@ -184,3 +185,29 @@ def test_evaluate_calibration_figures_follow_the_std(train_tasks):
             (0 <= wide[k][:, 3]) & (wide[k][:, 3] <= 1)
         )
         np.testing.assert_array_equal(narrow[k][:, :2], wide[k][:, :2])
+
+
+def test_sqrt_target_gives_volumes_back_in_m3_with_a_std_that_grows_with_the_volume():
+    sc = InputScaling(volume_mean=5e-3, volume_std=2e-3, volume_transform="sqrt")
+    vol = np.array([0.0, 1e-6, 4e-5, 2e-4])
+    mean, std = sc.from_target(sc.to_target(vol), np.zeros(4))
+    np.testing.assert_allclose(mean, vol, rtol=1e-12, atol=1e-18)
+    assert np.all(std == 0)
+    # Moment matching against samples of u^2, u ~ N(m, s^2) on the square-root scale.
+    target, var = np.array([-1.0, 0.5, 2.0]), np.array([0.3, 0.3, 0.3])
+    mean, std = sc.from_target(target, var)
+    u = (target + np.sqrt(var) * np.random.default_rng(0).standard_normal((400000, 3))) * 2e-3 + 5e-3
+    np.testing.assert_allclose(mean, (u**2).mean(0), rtol=0.01)
+    np.testing.assert_allclose(std, (u**2).std(0), rtol=0.02)
+    assert std[2] > std[1] > std[0]
+    plain = InputScaling(volume_mean=5e-5, volume_std=2e-5)
+    np.testing.assert_allclose(plain.from_target(np.array([1.0]), np.array([4.0])), ([7e-5], [4e-5]))
+    with pytest.raises(ModelError, match=r"volume_transform must be one of none \| sqrt, got 'log'"):
+        InputScaling(volume_transform="log")
+
+
+def test_scaling_for_standardises_the_transformed_volumes(train_tasks):
+    sc = scaling_for(train_tasks, "sqrt")
+    target = np.concatenate([sc.to_target(t.volume) for t in train_tasks])
+    assert sc.volume_transform == "sqrt"
+    assert abs(target.mean()) < 1e-9 and target.std() == pytest.approx(1.0)
