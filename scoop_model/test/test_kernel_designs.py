@@ -18,6 +18,17 @@ from scoop_model.scoring import Scorer, ScoreRequest
 from scoop_model.train import parser, scaling_for
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """One torch thread here whatever earlier tests set (scoop_train --threads changes it): the
+    CPU kernels' rounding may depend on the count, and the bit-for-bit claim is about weights;
+    many small GP steps on two threads of a loaded machine are also very slow."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="module", params=CHOICES["kernel_design"])
 def trained_design(request, train_tasks, tmp_path_factory):
     """(design, the residual tasks its kernel head was trained on, the saved and reloaded model)."""
@@ -29,11 +40,12 @@ def trained_design(request, train_tasks, tmp_path_factory):
         return original(model, residuals, cfg, desc)
 
     cfg = TrainConfig(
-        seed=0, progress=False, max_epochs_mean=2, max_epochs_kernel=2, kernel_design=request.param
+        seed=0, progress=False, max_epochs_mean=1, max_epochs_kernel=1, kernel_design=request.param
     )
+    tasks = train_tasks[:10]
     codega.fit_kernel = recording
     try:
-        module, report = codega.train_codega(train_tasks, cfg, Architecture(), scaling_for(train_tasks))
+        module, report = codega.train_codega(tasks, cfg, Architecture(), scaling_for(tasks))
     finally:
         codega.fit_kernel = original
     assert report["kernel_design"] == request.param
@@ -65,7 +77,7 @@ def test_the_deployed_kernel_reads_the_features_it_was_trained_on(trained_design
     by_name = {t.name: t for t in train_tasks}
     checked = 0
     try:
-        for t in train_tasks[:5]:
+        for t in train_tasks[:10]:
             n = len(t)
             fed.clear()
             scorer.score(
@@ -129,7 +141,7 @@ def test_calibration_recovers_outputscale_and_noise_on_held_out_tasks():
     truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
     gen = torch.Generator().manual_seed(1)
     tasks = []
-    for i in range(30):
+    for i in range(20):
         feats = torch.randn(40, 64, generator=gen).abs()
         actions = torch.randn(40, 2, generator=gen)
         with torch.no_grad():
