@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from scoop_model.cli_args import int_in
 from scoop_model.dataset import load_tasks, spec_from_json
 from scoop_model.errors import ModelError
 from scoop_model.evaluate import (
@@ -552,19 +553,6 @@ def text_report(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _int_in(lo: int, hi: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{value} is outside [{lo}, {hi}]")
-        return value
-
-    return parse
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="scoop_diagnose", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -572,9 +560,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("model", help="model path (header .json or stem)")
     ap.add_argument("--data", required=True, help="database (Parquet file/directory or Arrow directory)")
     ap.add_argument("--out", default="", help="write the report as JSON to this file")
-    ap.add_argument("--draws", type=_int_in(1, 1000), default=10, help="calibration draws per terrain")
-    ap.add_argument("--seed", type=_int_in(0, 2**31 - 1), default=0)
-    ap.add_argument("--threads", type=_int_in(1, 64), default=2)
+    ap.add_argument("--draws", type=int_in(1, 1000), default=10, help="calibration draws per terrain")
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0)
+    ap.add_argument("--threads", type=int_in(1, 64), default=2)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:

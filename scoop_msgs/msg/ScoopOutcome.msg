@@ -12,8 +12,8 @@ uint16 attempt               # 1-based attempt number within the mission
 string observation_id        # id of the RGBDObservation the decision was made on
 ScoopAction action           # the executed action (tray frame)
 float64 surface_z            # m, terrain height at the scoop start in the tray frame
-string policy                # codega-ucb | greedy | vol-max
-float64 predicted_mean       # m^3, model mean for the action (0 for vol-max)
+string policy                # codega-ucb | greedy | vol-max | random
+float64 predicted_mean       # m^3, model mean for the action (0 for vol-max and random)
 float64 predicted_std        # m^3, model standard deviation for the action
 float64 acquisition          # value of the acquisition function for the action
 uint32 rank                  # 0 = best-ranked action; > 0 when better ones failed to plan

@@ -2,23 +2,32 @@
 
 Protocol (RSS 2023, Sec. VI-C): 15 test terrains (the 16 held-out terrains without the
 Cardboard-Sheet-only one), 3 trials each, budget 20 attempts; CoDeGa-UCB (gamma 2) vs the
-Non-adaptive deep mean (greedy) vs Vol-Max (greedy); success rate and average / maximum
-attempts (a failed trial counts its 20 attempts). The RGB-D image is re-captured before
-every decision. The threshold B of a terrain is the 5th largest of 100 random grid scoops on
-it (the paper's definition); ``--b-samples n`` uses the ceil(n/20)-th largest of n. Trial k
-rebuilds the terrain of the same plan from seed ``1000 * terrain + k`` (the paper's manual
-reset gives slightly different surfaces).
+Non-adaptive deep mean (greedy) vs Vol-Max (greedy) vs a random referee (uniform over the
+grid actions that plan); success rate and average / maximum attempts (a failed trial counts
+its 20 attempts), each with a bootstrap 95 % interval over terrains and trials (two-stage:
+terrains, then trials within each, resampled with replacement from a seeded generator, the
+same draws for every policy). The RGB-D image is re-captured before every decision. The
+threshold B of a terrain is the 5th largest of 100 random grid scoops on it (the paper's
+definition); ``--b-samples n`` uses the ceil(n/20)-th largest of n. Trial k rebuilds the
+terrain of the same plan from its own seed (the paper's manual reset gives slightly different
+surfaces).
+
+Seeds: every task (a terrain's B, one trial's terrain, the random policy's order) takes its seed
+from ``task_seed(plan seed, trial seed, terrain, trial, purpose)``, never from a stream shared
+across tasks, so results do not depend on the order, on ``--jobs`` or on resuming, and every
+terrain, Single ones included, changes with ``--plan-seed``. Torch runs one thread per task
+(``SCOOP_CLOSED_LOOP_THREADS`` overrides it; other thread counts may round differently).
 
 Terrains run in ``--jobs`` processes; every finished trial is appended (fsync'd) to
-``OUT.trials/terrain_XX.jsonl`` with the terrain's B, and a rerun with the same OUT resumes from
-there (B is computed from its own seeded generator per terrain, so the order does not matter).
+``OUT.trials/terrain_XX.jsonl`` with the terrain's B and seeds, and a rerun with the same OUT
+resumes from there.
 
 Each mission is the mission loop of the mission node (scoop_planner.mission) with in-process
 ports (scoop_planner.sim_ports). Writes ``scoop_planner/results/closed_loop.{json,md}``.
 
     scoop_closed_loop [--terrains 15] [--trials 3] [--budget 20] [--b-samples 100]
-                      [--policies codega-ucb greedy vol-max] [--model PATH] [--greedy-model PATH]
-                      [--jobs 2] [--out PATH]
+                      [--policies codega-ucb greedy vol-max random] [--model PATH]
+                      [--greedy-model PATH] [--plan-seed 0] [--trial-seed 0] [--jobs 2] [--out PATH]
 """
 
 from __future__ import annotations
@@ -47,6 +56,16 @@ PAPER_TABLE_III = {  # physical deployment, 15 terrains x 3 trials, budget 20
     "greedy": {"avg_attempts": 6.2, "success_rate": 0.844},
 }
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
+# Purposes of task seeds (the last entry of the key).
+SEED_TRIAL_TERRAIN, SEED_B_TERRAIN, SEED_B_SAMPLES, SEED_RANDOM_POLICY = 0, 1, 2, 3
+BOOTSTRAP_RESAMPLES = 2000
+FIGURES = ("success_rate", "avg_attempts", "max_attempts")
+
+
+def task_seed(plan_seed: int, trial_seed: int, terrain: int, trial: int, purpose: int) -> int:
+    """The seed (0 <= s < 2^32) of one task, a pure function of its key (numpy SeedSequence)."""
+    key = [plan_seed, trial_seed, terrain, trial, purpose]
+    return int(np.random.SeedSequence(key).generate_state(1)[0])
 
 
 @dataclass
@@ -104,17 +123,71 @@ def load_scorer(model_path: str, greedy_model_path: str):
     return Scorer(models, main.name), ("greedy" if greedy_model_path else main.name)
 
 
-def summarise(trials: list[Trial], budget: int) -> dict[str, dict]:
-    """Success rate and average/max attempts per policy (failures count the full budget)."""
+def _figures(attempts: np.ndarray, success: np.ndarray) -> dict[str, float]:
+    """The three figures of attempts / success arrays of any shape (failures count the budget)."""
+    return {
+        "success_rate": float(np.mean(success)),
+        "avg_attempts": float(np.mean(attempts)),
+        "max_attempts": float(np.max(attempts)),
+    }
+
+
+def bootstrap_intervals(
+    trials: list[Trial], budget: int, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = 0
+) -> dict[str, dict[str, list[float]]]:
+    """Per policy and figure, the bootstrap 95 % interval [lo, hi] over terrains and trials.
+
+    Two-stage resampling with replacement: the terrains, then the trials of each drawn terrain;
+    one generator seeded by ``seed``, the same draws for every policy (paired). Terrains with
+    missing trials of a policy are left out of that policy's resampling (resumed runs).
+    """
+    out: dict[str, dict[str, list[float]]] = {}
+    terrains = sorted({t.terrain for t in trials})
+    trial_ids = sorted({t.trial for t in trials})
+    policies = list(dict.fromkeys(t.policy for t in trials))
+    rng = np.random.default_rng(seed)
+    n_t, n_k = len(terrains), len(trial_ids)
+    t_draw = rng.integers(n_t, size=(resamples, n_t))
+    k_draw = rng.integers(n_k, size=(resamples, n_t, n_k))
+    for policy in policies:
+        att = np.full((n_t, n_k), np.nan)
+        ok = np.full((n_t, n_k), np.nan)
+        for t in trials:
+            if t.policy == policy:
+                i, j = terrains.index(t.terrain), trial_ids.index(t.trial)
+                att[i, j] = t.attempts if t.success else budget
+                ok[i, j] = float(t.success)
+        full = ~np.isnan(att).any(axis=1)
+        if not full.any():
+            continue
+        rows = np.flatnonzero(full)
+        # Map the shared draws onto this policy's complete terrains.
+        sel = rows[t_draw % len(rows)]
+        a = att[sel[..., None], k_draw]  # (R, T, K)
+        s = ok[sel[..., None], k_draw]
+        stats = {
+            "success_rate": s.mean(axis=(1, 2)),
+            "avg_attempts": a.mean(axis=(1, 2)),
+            "max_attempts": a.max(axis=(1, 2)),
+        }
+        out[policy] = {f: [float(v) for v in np.percentile(stats[f], [2.5, 97.5])] for f in FIGURES}
+    return out
+
+
+def summarise(trials: list[Trial], budget: int, seed: int = 0) -> dict[str, dict]:
+    """Success rate and average/max attempts per policy (failures count the full budget), each
+    with its bootstrap 95 % interval (``FIGURE_ci95``); wall time per trial for information."""
     out = {}
+    intervals = bootstrap_intervals(trials, budget, seed=seed)
     for policy in dict.fromkeys(t.policy for t in trials):
         ts = [t for t in trials if t.policy == policy]
-        attempts = [t.attempts if t.success else budget for t in ts]
+        attempts = np.array([t.attempts if t.success else budget for t in ts], dtype=np.float64)
+        figures = _figures(attempts, np.array([t.success for t in ts], dtype=np.float64))
         out[policy] = {
             "trials": len(ts),
-            "success_rate": sum(t.success for t in ts) / len(ts),
-            "avg_attempts": float(np.mean(attempts)),
-            "max_attempts": int(max(attempts)),
+            **figures,
+            "max_attempts": int(figures["max_attempts"]),
+            **{f"{f}_ci95": intervals.get(policy, {}).get(f) for f in FIGURES},
             "avg_wall_s_per_trial": float(np.mean([t.wall_s for t in ts])),
         }
     return out
@@ -146,23 +219,32 @@ def markdown(summary: dict, args: argparse.Namespace, n_terrains: int, trials: l
         f"B = ceil(n/20)-th largest of {args.b_samples} random scoops. Command: "
         f"`scoop_closed_loop {' '.join(sys.argv[1:])}`",
         "",
+        "Brackets: bootstrap 95 % intervals over terrains and trials "
+        f"({BOOTSTRAP_RESAMPLES} resamples, seed {args.bootstrap_seed}).",
+        "",
         "| policy | trials | success rate | avg attempts | max attempts | paper avg | paper success |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for policy, s in summary.items():
         paper = PAPER_TABLE_III.get(policy, {})
+        paper_avg = paper.get("avg_attempts", "-")
+        paper_success = f"{100 * paper['success_rate']:.1f} %" if paper else "-"
         lines.append(
-            f"| {policy} | {s['trials']} | {100 * s['success_rate']:.1f} % | {s['avg_attempts']:.2f} | "
-            f"{s['max_attempts']} | {paper.get('avg_attempts', '-')} | "
-            f"{100 * paper['success_rate']:.1f} % |"
-            if paper
-            else f"| {policy} | {s['trials']} | {100 * s['success_rate']:.1f} % | {s['avg_attempts']:.2f} | "
-            f"{s['max_attempts']} | - | - |"
+            f"| {policy} | {s['trials']} | {_with_ci(100 * s['success_rate'], s['success_rate_ci95'], 100, '.1f')} % | "
+            f"{_with_ci(s['avg_attempts'], s['avg_attempts_ci95'], 1, '.2f')} | "
+            f"{_with_ci(s['max_attempts'], s['max_attempts_ci95'], 1, '.0f')} | {paper_avg} | {paper_success} |"
         )
     if trials:
         lines += ["", "Per terrain (a failed trial counts the full budget):", ""]
         lines += per_terrain_lines(list(trials), args.budget)
     return "\n".join(lines) + "\n"
+
+
+def _with_ci(value: float, ci: list[float] | None, scale: float, fmt: str) -> str:
+    """'value [lo, hi]' (the interval scaled by ``scale``), or the value alone without one."""
+    if ci is None:
+        return format(value, fmt)
+    return f"{format(value, fmt)} [{format(scale * ci[0], fmt)}, {format(scale * ci[1], fmt)}]"
 
 
 def _plan_name(spec: dict) -> str:
@@ -174,8 +256,9 @@ def _trial_log(out: Path, terrain: int) -> Path:
     return out.parent / f"{out.name}.trials" / f"terrain_{terrain:02d}.jsonl"
 
 
-def _load_log(path: Path, b_samples: int) -> tuple[float | None, list[Trial]]:
-    """B and the finished trials recorded for one terrain (a torn last line is ignored)."""
+def _load_log(path: Path, b_samples: int, seeds: dict[str, int]) -> tuple[float | None, list[Trial]]:
+    """B and the finished trials recorded for one terrain (a torn last line is ignored); a log
+    of other seeds (``seeds``: plan_seed, trial_seed) or another --b-samples is refused."""
     b, trials = None, []
     if not path.exists():
         return b, trials
@@ -189,6 +272,11 @@ def _load_log(path: Path, b_samples: int) -> tuple[float | None, list[Trial]]:
                 raise SystemExit(
                     f"{path} holds trials with B from {row['b_samples']} random scoops, not --b-samples "
                     f"{b_samples}: use another --out or the same --b-samples"
+                )
+            recorded = {k: row.get(k) for k in seeds}
+            if recorded != seeds:
+                raise SystemExit(
+                    f"{path} holds trials of seeds {recorded}, not {seeds}: use another --out or the same seeds"
                 )
             b = float(row["threshold_b"])
         else:
@@ -209,19 +297,19 @@ def _append(path: Path, row: dict) -> None:
 def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
     """All trials x policies of one terrain, resuming from and appending to its trial log.
 
-    B comes from ``1000 * ti + 999``'s terrain and its own random generator (seed 12345 + ti), so
-    terrains can run in any order or in parallel with the same thresholds.
+    Every seed is ``task_seed(args.plan_seed, args.trial_seed, ti, trial, purpose)``: B from its
+    own terrain and sampling generator, each trial's terrain (the same for every policy) and
+    the random policy's order, so the result is a function of (ti, spec, args) alone.
     """
+    import torch
+
     from scoop_model.terrain_plans import MIN_SCOOPABLE_B
     from scoop_sim.sim import ScoopSim
 
-    torch_threads = os.environ.get("SCOOP_CLOSED_LOOP_THREADS")
-    if torch_threads:
-        import torch
-
-        torch.set_num_threads(int(torch_threads))
+    torch.set_num_threads(int(os.environ.get("SCOOP_CLOSED_LOOP_THREADS", "1")))
     log = _trial_log(Path(args.out), ti)
-    b, done = _load_log(log, args.b_samples)
+    seeds = {"plan_seed": args.plan_seed, "trial_seed": args.trial_seed}
+    b, done = _load_log(log, args.b_samples, seeds)
     done_keys = {(t.trial, t.policy) for t in done}
     todo = [(k, p) for k in range(args.trials) for p in args.policies if (k, p) not in done_keys]
     if not todo:
@@ -233,8 +321,15 @@ def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
     sim = ScoopSim()
     name = _plan_name(spec)
     if b is None:
-        b = threshold_for(sim, spec, 1000 * ti + 999, grid, args.b_samples, np.random.default_rng(12345 + ti))
-        _append(log, {"threshold_b": b, "b_samples": args.b_samples})
+        b = threshold_for(
+            sim,
+            spec,
+            task_seed(args.plan_seed, args.trial_seed, ti, 0, SEED_B_TERRAIN),
+            grid,
+            args.b_samples,
+            np.random.default_rng(task_seed(args.plan_seed, args.trial_seed, ti, 0, SEED_B_SAMPLES)),
+        )
+        _append(log, {"threshold_b": b, "b_samples": args.b_samples, **seeds})
     print(f"terrain {ti} {name}: B = {b * 1e6:.1f} cm^3", flush=True)
     if not b >= MIN_SCOOPABLE_B:
         # As the paper leaves out the unscoopable Cardboard Sheet: nothing to reach.
@@ -245,12 +340,13 @@ def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
         return []
     trials = list(done)
     for trial, policy in todo:
-        sim.reset(1000 * ti + trial, spec)
+        sim.reset(task_seed(args.plan_seed, args.trial_seed, ti, trial, SEED_TRIAL_TERRAIN), spec)
         model = greedy_name if policy == "greedy" else ""
         ports = SimPorts(sim, scorer, model)
         goal = validate_goal(b, args.budget, policy, -1.0, f"t{ti}-{trial}-{policy}")
+        rng = np.random.default_rng(task_seed(args.plan_seed, args.trial_seed, ti, trial, SEED_RANDOM_POLICY))
         t0 = time.perf_counter()
-        result = Mission(goal, grid, ports, lambda a, p: None).run()
+        result = Mission(goal, grid, ports, lambda a, p: None, rng=rng).run()
         wall = time.perf_counter() - t0
         t = Trial(
             ti,
@@ -276,24 +372,40 @@ def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from scoop_model.cli_args import int_in
+
     ap = argparse.ArgumentParser(prog="scoop_closed_loop", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--terrains", type=int, default=15, help="how many of the 15 test terrains (first N)")
-    ap.add_argument("--trials", type=int, default=3)
-    ap.add_argument("--budget", type=int, default=20)
-    ap.add_argument("--b-samples", type=int, default=100, help="random scoops that define B per terrain")
+    ap.add_argument(
+        "--terrains", type=int_in(1, 15), default=15, help="how many of the 15 test terrains (first N)"
+    )
+    ap.add_argument("--trials", type=int_in(1, 1000), default=3)
+    ap.add_argument("--budget", type=int_in(1, 10_000), default=20)
+    ap.add_argument(
+        "--b-samples",
+        type=int_in(1, 10_000),
+        default=100,
+        help="random scoops that define B per terrain",
+    )
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
     ap.add_argument("--model", default="", help="CoDeGa model (.json); default: scoop_model's default model")
     ap.add_argument("--greedy-model", default="", help="non-adaptive mean model; default: the CoDeGa mean")
-    ap.add_argument("--plan-seed", type=int, default=0, help="seed of the held-out terrain plan")
-    ap.add_argument("--jobs", type=int, default=1, help="terrains run in parallel processes")
+    ap.add_argument(
+        "--plan-seed",
+        type=int_in(0, 2**31 - 1),
+        default=0,
+        help="seed of the held-out terrain plan (materials and, with the trial seed, every terrain seed)",
+    )
+    ap.add_argument("--trial-seed", type=int_in(0, 2**31 - 1), default=0, help="seed of B and the trials")
+    ap.add_argument(
+        "--bootstrap-seed", type=int_in(0, 2**31 - 1), default=0, help="seed of the bootstrap intervals"
+    )
+    ap.add_argument("--jobs", type=int_in(1, 64), default=1, help="terrains run in parallel processes")
     ap.add_argument(
         "--out",
         default=str(RESULTS_DIR / "closed_loop"),
         help="results path without suffix; finished trials are kept in OUT.trials/ and a rerun resumes",
     )
     args = ap.parse_args(argv)
-    if args.terrains < 1 or args.trials < 1 or args.budget < 1 or args.b_samples < 1 or args.jobs < 1:
-        ap.error("--terrains, --trials, --budget, --b-samples and --jobs must be at least 1")
 
     from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 
@@ -304,8 +416,6 @@ def main(argv: list[str] | None = None) -> int:
         for ti, spec in enumerate(specs):
             trials += run_terrain(ti, spec, args)
     else:
-        # Each worker process runs whole terrains with one torch thread.
-        os.environ.setdefault("SCOOP_CLOSED_LOOP_THREADS", "1")
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
             futures = [pool.submit(run_terrain, ti, spec, args) for ti, spec in enumerate(specs)]
@@ -314,7 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     trials.sort(key=lambda t: (t.terrain, t.trial, list(args.policies).index(t.policy)))
     ran = {t.terrain for t in trials}
     left_out = [f"{ti} {_plan_name(s)}" for ti, s in enumerate(specs) if ti not in ran]
-    summary = summarise(trials, args.budget)
+    summary = summarise(trials, args.budget, args.bootstrap_seed)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     payload = {

@@ -5,6 +5,8 @@ Policies (RSS 2023, Sec. VI):
   (support set = this terrain's earlier scoops), gamma = 2 by default.
 - ``greedy``: the Non-adaptive baseline, the deep mean alone (no support set), greedy on it.
 - ``vol-max``: greedy on the swept-volume intersection with the current height map.
+- ``random``: the referee: a uniformly random order of the actions on known terrain (the
+  mission takes the first that plans), drawn from the mission's own seeded generator.
 
 The ranking is the full list, best first, so the mission can take the next best action
 when planning fails for the best one.
@@ -29,13 +31,14 @@ class PolicySpec:
     name: str
     uses_model: bool  # scores actions with the model's posterior
     adaptive: bool  # sends the support set of earlier scoops to the model
-    acquisition: str  # "ucb", "mean" or "swept-volume"
+    acquisition: str  # "ucb", "mean", "swept-volume" or "random"
 
 
 POLICIES: dict[str, PolicySpec] = {
     "codega-ucb": PolicySpec("codega-ucb", uses_model=True, adaptive=True, acquisition="ucb"),
     "greedy": PolicySpec("greedy", uses_model=True, adaptive=False, acquisition="mean"),
     "vol-max": PolicySpec("vol-max", uses_model=False, adaptive=False, acquisition="swept-volume"),
+    "random": PolicySpec("random", uses_model=False, adaptive=False, acquisition="random"),
 }
 DEFAULT_POLICY = "codega-ucb"
 
@@ -100,6 +103,7 @@ def rank_actions(
     gamma: float = DEFAULT_GAMMA,
     swept_volume: np.ndarray | None = None,
     eligible: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
 ) -> Ranking:
     """Rank actions by the policy's acquisition, best first; ties keep the lower index first.
 
@@ -108,10 +112,18 @@ def rank_actions(
         mean, std: (N,) model posterior (m^3), required by codega-ucb (both) and greedy (mean).
         gamma: UCB weight (>= 0).
         swept_volume: (N,) swept-volume intersections (m^3), required by vol-max; NaN = ineligible.
-        eligible: optional (N,) bool mask; False actions are left out of ``order``.
+        eligible: optional (N,) bool mask; False actions are left out of ``order``; random needs it.
+        rng: the generator of random's uniform acquisition values (required by random).
     """
     spec = policy_spec(policy)
-    if spec.acquisition == "swept-volume":
+    if spec.acquisition == "random":
+        if eligible is None or rng is None:
+            raise PlannerError("the random policy needs the eligible mask and a random generator")
+        n = np.shape(eligible)[0]
+        acq = rng.random(n)
+        mean_arr, std_arr = np.zeros(n), np.zeros(n)
+        finite = np.ones(n, dtype=bool)
+    elif spec.acquisition == "swept-volume":
         acq = _checked("swept_volume", swept_volume, None).copy()
         n = acq.shape[0]
         mean_arr = np.zeros(n)

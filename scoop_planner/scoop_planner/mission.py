@@ -8,7 +8,8 @@ One attempt:
 1. ``observe`` an RGB-D observation of the tray (re-captured every attempt: scoops change the terrain);
 2. codega-ucb / greedy: ``extract_patches`` at the grid's distinct starts, ``score`` the grid
    (codega-ucb sends the support set of this terrain's earlier scoops, greedy none);
-   vol-max: ``height_map`` of the observation and the swept-volume intersection;
+   vol-max: ``height_map`` of the observation and the swept-volume intersection; random: the
+   height map for which actions lie on known terrain, in a random order from the mission's generator;
 3. rank the grid; ``plan`` the best action, then the next best while planning fails (an optional
    ``screen`` port rejects infeasible paths locally first; each distinct path is tried once);
 4. ``execute`` the plan; ``measure`` the scooped volume;
@@ -32,6 +33,7 @@ exactly the outcomes recorded with a patch, so a resumed mission rebuilds the sa
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Callable
@@ -275,6 +277,13 @@ class MissionResult:
 
 
 # -- the loop --------------------------------------------------------------------------------------
+
+
+def _id_seed(mission_id: str) -> int:
+    """A stable 64-bit seed from a mission id (the same in every process, unlike ``hash``)."""
+    return int.from_bytes(hashlib.sha256(mission_id.encode()).digest()[:8], "little")
+
+
 FeedbackFn = Callable[[int, str, "Attempt | None", float], None]
 RecordFn = Callable[[Attempt, "np.ndarray | None"], None]
 
@@ -300,6 +309,8 @@ class Mission:
             are skipped without a planning request.
         swept_model: geometry of Vol-Max.
         calibrate: call ``ports.calibrate()`` before the first scoop of a new mission (not on resume).
+        rng: the random policy's generator; default: seeded from the mission id (so a mission's
+            random order depends on nothing but its id).
     """
 
     def __init__(
@@ -317,6 +328,7 @@ class Mission:
         swept_model: SweptVolumeModel | None = None,
         clock: Callable[[], int] = time.time_ns,
         calibrate: bool = False,
+        rng: np.random.Generator | None = None,
     ) -> None:
         if len(grid) == 0:
             raise PlannerError("the action grid is empty: check the grid parameters and the tray margin")
@@ -340,6 +352,7 @@ class Mission:
         self.swept_model = swept_model or SweptVolumeModel()
         self.clock = clock
         self.calibrate = calibrate
+        self.rng = rng if rng is not None else np.random.default_rng(_id_seed(goal.mission_id))
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -412,8 +425,11 @@ class Mission:
             return ranking, surface, np.asarray(patches.patches)
         height_map = self.ports.height_map(observation)
         self._stage("scoring")
-        swept = swept_intersection(self.grid, height_map, self.swept_model)
         surface = height_map.sample(self.grid.start_x, self.grid.start_y)
+        if self.spec.acquisition == "random":
+            eligible = np.isfinite(surface)[self.grid.patch_index]
+            return rank_actions(self.spec.name, eligible=eligible, rng=self.rng), surface, None
+        swept = swept_intersection(self.grid, height_map, self.swept_model)
         return rank_actions(self.spec.name, swept_volume=swept), surface, None
 
     def _attempt(self) -> MissionResult | None:

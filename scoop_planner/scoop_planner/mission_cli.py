@@ -7,7 +7,7 @@ published on /scoop/outcomes (action, predicted mean +- std, measured volume) an
 then saves under ``--out``: ``attempts.png`` (the attempts drawn on the terrain image, arrows
 coloured by volume, as the paper's Fig. 7), ``result.json`` and the mission's MCAP record.
 
-    scoop_mission [--seed 3] [--threshold 5e-5] [--budget 20] [--policy auto|codega-ucb|greedy|vol-max]
+    scoop_mission [--seed 3] [--threshold 5e-5] [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
                   [--out runs/mission-...] [--no-graph] [--domain-id N]
 """
 
@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--policy",
         default="auto",
-        help="codega-ucb | greedy | vol-max | auto (codega-ucb with scoop_model's default model, "
+        help="codega-ucb | greedy | vol-max | random | auto (codega-ucb with scoop_model's default model, "
         "vol-max while there is none)",
     )
     ap.add_argument("--gamma", type=float, default=-1.0, help="UCB weight; negative = 2.0")

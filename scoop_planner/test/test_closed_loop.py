@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from scoop_planner import closed_loop
@@ -38,7 +39,9 @@ def test_closed_loop_writes_results_and_resumes(tmp_path) -> None:
     log.write_text(lines[0] + "\n" + lines[1][:25])
     assert closed_loop.main(argv) == 0
     assert json.loads(out.with_suffix(".json").read_text())["trials"][0]["attempts"] == trial["attempts"]
-    assert closed_loop._load_log(log, 3)[1][0].attempts == trial["attempts"]
+    assert (
+        closed_loop._load_log(log, 3, {"plan_seed": 0, "trial_seed": 0})[1][0].attempts == trial["attempts"]
+    )
     # Another B definition is refused with a sentence.
     with pytest.raises(SystemExit, match="--b-samples"):
         closed_loop.main([*argv[:6], "--b-samples", "4", *argv[8:]])
@@ -53,3 +56,78 @@ def test_unscoopable_terrain_is_left_out_and_named(tmp_path, monkeypatch) -> Non
     result = json.loads(out.with_suffix(".json").read_text())
     assert result["trials"] == [] and result["left_out_not_scoopable"] == ["0 single:Cardboard Sheet"]
     assert "not scoopable" in out.with_suffix(".md").read_text()
+
+
+def test_task_seeds_are_pure_functions_of_every_key_entry() -> None:
+    base = closed_loop.task_seed(0, 0, 3, 1, closed_loop.SEED_TRIAL_TERRAIN)
+    assert base == closed_loop.task_seed(0, 0, 3, 1, closed_loop.SEED_TRIAL_TERRAIN)
+    for key in ((1, 0, 3, 1, 0), (0, 1, 3, 1, 0), (0, 0, 4, 1, 0), (0, 0, 3, 2, 0), (0, 0, 3, 1, 1)):
+        assert closed_loop.task_seed(*key) != base
+    assert 0 <= base < 2**32
+
+
+def test_single_terrains_change_with_the_plan_seed() -> None:
+    from scoop_sim.terrain import Terrain, TerrainSpec
+
+    a, b = closed_loop.closed_loop_terrains(0), closed_loop.closed_loop_terrains(1)
+    singles = [i for i, s in enumerate(a) if s["composition"] == "single"]
+    assert len(singles) == 3 and all(a[i] == b[i] for i in singles)  # one per novel material
+    i = singles[0]
+    heights = []
+    for plan_seed in (0, 1):
+        t = Terrain()
+        seed = closed_loop.task_seed(plan_seed, 0, i, 0, closed_loop.SEED_TRIAL_TERRAIN)
+        t.generate(TerrainSpec.from_dict(a[i]), seed)
+        heights.append(t.height.copy())
+    assert not np.array_equal(heights[0], heights[1])
+
+
+def _trial(terrain, trial, policy, success, attempts):
+    return closed_loop.Trial(terrain, "p", trial, policy, 1e-5, success, attempts, 0.0, "X", 0.0)
+
+
+def test_bootstrap_intervals_are_seeded_and_bracket_the_estimate() -> None:
+    trials = [
+        _trial(ti, k, p, ok, n)
+        for ti in range(6)
+        for k in range(3)
+        for p, ok, n in (("a", True, 1 + (ti * k) % 5), ("b", ti % 2 == 0, 3 + k))
+    ]
+    first = closed_loop.bootstrap_intervals(trials, budget=20, resamples=500, seed=4)
+    assert first == closed_loop.bootstrap_intervals(trials, budget=20, resamples=500, seed=4)
+    assert first != closed_loop.bootstrap_intervals(trials, budget=20, resamples=500, seed=5)
+    summary = closed_loop.summarise(trials, budget=20)
+    assert first["a"]["success_rate"] == [1.0, 1.0]
+    for p in ("a", "b"):
+        for f in closed_loop.FIGURES:
+            lo, hi = summary[p][f"{f}_ci95"]
+            assert lo <= summary[p][f] <= hi
+    lo, hi = summary["b"]["success_rate_ci95"]
+    assert 0.0 < lo < 0.5 < hi < 1.0
+
+
+def test_results_do_not_depend_on_jobs_or_reruns(tmp_path) -> None:
+    argv = ["--terrains", "2", "--trials", "1", "--budget", "2", "--b-samples", "3"]
+    argv += ["--policies", "vol-max", "random", "--plan-seed", "3"]
+    results = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"cl{jobs}"
+        assert closed_loop.main([*argv, "--jobs", jobs, "--out", str(out)]) == 0
+        data = json.loads(out.with_suffix(".json").read_text())
+        for t in data["trials"]:
+            t.pop("wall_s")
+        for s in data["summary"].values():
+            s.pop("avg_wall_s_per_trial")
+        results.append((data["trials"], data["summary"]))
+    assert results[0] == results[1]
+    assert {t["policy"] for t in results[0][0]} == {"vol-max", "random"}
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [["--terrains", "0"], ["--terrains", "16"], ["--jobs", "0"], ["--plan-seed", "-1"], ["--trials", "x"]],
+)
+def test_bad_arguments_exit_2(bad, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        closed_loop.main(bad)
+    assert exc.value.code == 2 and "Traceback" not in capsys.readouterr().err

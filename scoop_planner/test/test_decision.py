@@ -60,14 +60,14 @@ def test_ucb_helper():
     np.testing.assert_allclose(ucb(np.array([1.0, 2.0]), np.array([0.5, 0.0]), 2.0), [2.0, 2.0])
 
 
-@pytest.mark.parametrize("name", ["", "codega-ucb", "GREEDY", "vol-max"])
+@pytest.mark.parametrize("name", ["", "codega-ucb", "GREEDY", "vol-max", "random"])
 def test_policy_names(name):
     assert policy_spec(name).name in POLICIES
 
 
 def test_bad_inputs_say_what_is_valid():
-    with pytest.raises(PlannerError, match="codega-ucb, greedy, vol-max"):
-        policy_spec("random")
+    with pytest.raises(PlannerError, match="codega-ucb, greedy, vol-max, random"):
+        policy_spec("thompson")
     with pytest.raises(PlannerError, match="NaN"):
         rank_actions("greedy", mean=np.array([1.0, np.nan]))
     with pytest.raises(PlannerError, match="std"):
@@ -79,3 +79,17 @@ def test_bad_inputs_say_what_is_valid():
     assert resolve_gamma(-1.0) == 2.0 and resolve_gamma(0.5) == 0.5
     with pytest.raises(PlannerError, match="eligible actions"):
         rank_actions("vol-max", swept_volume=np.array([np.nan])).best()
+
+
+def test_random_ranking_is_a_seeded_permutation_of_the_eligible_actions():
+    eligible = np.array([True, False, True, True, True, False, True])
+    a = rank_actions("random", eligible=eligible, rng=np.random.default_rng(1))
+    b = rank_actions("random", eligible=eligible, rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(a.order, b.order)
+    assert sorted(a.order.tolist()) == np.flatnonzero(eligible).tolist()
+    firsts = {
+        rank_actions("random", eligible=eligible, rng=np.random.default_rng(s)).best() for s in range(40)
+    }
+    assert firsts == set(np.flatnonzero(eligible).tolist())  # every eligible action can come first
+    with pytest.raises(PlannerError, match="random generator"):
+        rank_actions("random", eligible=eligible)

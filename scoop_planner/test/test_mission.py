@@ -327,3 +327,17 @@ def test_goal_validation():
     ]:
         with pytest.raises(PlannerError):
             validate_goal(*bad, "m")
+
+
+def test_random_policy_is_seeded_uses_no_model_and_draws_anew_each_attempt():
+    orders = []
+    for _ in range(2):
+        world = FakeWorld(good=set(), lure=0)
+        _result, recorded = run(world, policy="random", budget=4, rng=np.random.default_rng(5))
+        assert world.support_sizes == [] and all(r[1] is None for r in recorded)
+        orders.append([r[0].action for r in recorded])
+    assert orders[0] == orders[1]  # same generator seed, same actions
+    assert len({(a.x, a.y, a.yaw, a.depth, a.stiffness) for a in orders[0]}) > 1
+    other = FakeWorld(good=set(), lure=0)
+    _result, recorded = run(other, policy="random", budget=4, rng=np.random.default_rng(6))
+    assert [r[0].action for r in recorded] != orders[0]
