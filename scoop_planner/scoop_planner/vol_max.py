@@ -7,11 +7,21 @@ Swept volume of one action (x, y, yaw, depth): the blade of width ``w`` starts a
 surface height z0 under (x, y), goes down at the attack angle until it is ``depth`` below
 z0, then drags ``drag_length`` along yaw. Along the path coordinate s the blade tip's
 lower envelope is ``z_tip(s) = z0 - min(depth, s * tan(pi - attack_angle))`` for
-``0 <= s <= run(depth) + drag_length``. The scoop body, tilted at the attack angle, rises
-above the surface for every depth of the grid, so the swept region over a point of the
-footprint is everything above ``z_tip``: the intersection with the terrain is
-``integral over the footprint of max(0, h(x, y) - z_tip(s))``. The closing rotation and
-the 2 cm lift add no new footprint and are left out. Stiffness does not enter.
+``0 <= s <= run(depth) + drag_length``. The bowl takes in what lies between the tip and the
+top of the scoop body, ``body_height`` above it (the bowl's depth at the blade): the scoop's
+share of the terrain over a footprint point is ``min(max(0, h - z_tip), body_height)``.
+Material above the body is not taken in but bulldozed ahead of the scoop, where it spills;
+``overflow_weight`` subtracts that share: the score is
+``integral over the footprint of [min(cut, H) - w max(0, cut - H)]``, ``cut = h(x, y) - z_tip(s)``.
+The closing rotation and the 2 cm lift add no new footprint and are left out. Vol-Max scoops
+with the stiff controller only (``stiffness``), the one that follows the commanded path this
+model assumes; without it, soft and hard twins tie and the lower index (soft) would win.
+
+Measured in scoop_sim (plan seed 0, trial terrains ``1000 * terrain``; runs/vm in the report of
+the change that added this): the unbounded column (H = inf, w = 0, either stiffness) ranks
+first the deep cuts up steep faces, e.g. 1046 cm^3 swept for a scoop that held 45 cm^3 where
+level deep scoops held 137 cm^3 on average, and after the first scoop the walls of its own
+trench (swept 1500-1900 cm^3, held 0): it fell below a random policy.
 """
 
 from __future__ import annotations
@@ -21,8 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scoop_planner.action_grid import ATTACK_ANGLE, DRAG_LENGTH, SCOOP_WIDTH, ActionGrid
+from scoop_planner.action_grid import ATTACK_ANGLE, DRAG_LENGTH, SCOOP_WIDTH, STIFFNESS_HARD, ActionGrid
 from scoop_planner.errors import PlannerError
+
+# m, the bowl's depth at the blade: its flat bottom 3 cm below the edge plus 1.5 cm side walls
+# (the cell's scoop; scoop_sim robot.py SCOOP_LIP + SCOOP_WALL).
+SCOOP_BOWL_DEPTH = 0.045
 
 
 @dataclass(frozen=True)
@@ -78,6 +92,9 @@ class SweptVolumeModel:
     width: float = SCOOP_WIDTH  # m
     step_along: float = 0.005  # m, integration step along the path
     step_across: float = 0.01  # m, integration step across the blade
+    body_height: float = SCOOP_BOWL_DEPTH  # m, top of the scoop body above the blade tip's path
+    stiffness: int | None = STIFFNESS_HARD  # the only stiffness scored (others NaN); None: every one
+    overflow_weight: float = 0.5  # score -= weight * volume above the body (pushed, not taken)
 
     def slope(self) -> float:
         """tan of the penetration line's angle below the horizontal."""
@@ -120,11 +137,18 @@ def swept_intersection(
     for k, depth in enumerate(depths):
         drop = np.minimum(depth, s * slope)  # (S,), tip below z0
         inside = s <= depth / slope + model.drag_length  # (S,)
-        column = np.clip(above_start + drop[None, :, None], 0.0, None)  # material above the tip
+        # material above the tip, up to the top of the scoop body, and what lies above that
+        cut = np.clip(above_start + drop[None, :, None], 0.0, None)
+        column = np.minimum(cut, model.body_height)
+        if model.overflow_weight:
+            column = column - model.overflow_weight * (cut - column)
         per_start_depth[:, k] = (column * inside[None, :, None]).sum(axis=(1, 2)) * ds * dl
     per_start_depth[~np.isfinite(z0)] = np.nan
     depth_index = np.searchsorted(depths, grid.depth)
-    return per_start_depth[grid.patch_index, depth_index]
+    out = per_start_depth[grid.patch_index, depth_index]
+    if model.stiffness is not None:
+        out = np.where(grid.stiffness == model.stiffness, out, np.nan)
+    return out
 
 
 def height_map_from_cells(heights: np.ndarray, x_min: float, y_min: float, resolution: float) -> HeightMap:

@@ -1,5 +1,7 @@
 """The mission loop against fake ports: a mock posterior and a scripted world."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -293,7 +295,8 @@ def test_vol_max_uses_the_height_map_not_the_model():
     assert world.support_sizes == [] and recorded[0][1] is None
     o = recorded[0][0]
     assert o.predicted_mean == 0 and o.acquisition > 0 and o.action.depth == pytest.approx(0.08)
-    assert o.action.yaw == 0.0  # up the +x slope
+    # Down the +x slope: up it a deep cut rises above the scoop body (vol_max.py); hard only.
+    assert o.action.yaw == pytest.approx(math.pi) and o.action.stiffness == 1
 
 
 def test_calibration_runs_before_the_first_scoop_only_for_a_new_mission():

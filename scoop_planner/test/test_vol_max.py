@@ -6,7 +6,10 @@ import pytest
 from scoop_planner.action_grid import GridSpec, build_grid, deployment_grid
 from scoop_planner.decision import rank_actions
 from scoop_planner.errors import PlannerError
-from scoop_planner.vol_max import HeightMap, SweptVolumeModel, swept_intersection
+from scoop_planner.vol_max import SCOOP_BOWL_DEPTH, HeightMap, SweptVolumeModel, swept_intersection
+
+# The plain geometric intersection: everything above the tip, either stiffness, no overflow term.
+UNBOUNDED = SweptVolumeModel(body_height=math.inf, stiffness=None, overflow_weight=0.0)
 
 
 def flat_map(z=0.1, res=0.005):
@@ -18,13 +21,24 @@ def flat_map(z=0.1, res=0.005):
 def test_flat_terrain_matches_the_closed_form():
     hm, _, _ = flat_map()
     spec = GridSpec(x_count=1, y_count=1, yaw_count=8, depths=(0.03, 0.08), stiffnesses=(0, 1))
-    vol = swept_intersection(build_grid(spec), hm)
-    # Profile area: the penetration triangle (run = depth at 135 deg) plus the drag rectangle.
+    grid = build_grid(spec)
+    vol = swept_intersection(grid, hm, UNBOUNDED)
+    capped = swept_intersection(grid, hm)
+    h = SCOOP_BOWL_DEPTH
+    # Profile area: the penetration triangle (run = depth at 135 deg) plus the drag rectangle;
+    # the default model keeps the part below the top of the bowl, less half of what lies above.
     for depth in (0.03, 0.08):
         expected = (0.5 * depth * depth + depth * 0.06) * 0.08
-        sel = np.isclose(build_grid(spec).depth, depth)
+        top, over = min(depth, h), max(depth - h, 0.0)
+        inside = 0.5 * top * top + top * (depth - top) + top * 0.06
+        above = 0.5 * over * over + over * 0.06  # bulldozed above the bowl, weighted 0.5
+        expected_capped = (inside - 0.5 * above) * 0.08
+        sel = np.isclose(grid.depth, depth)
         np.testing.assert_allclose(vol[sel], expected, rtol=0.03)
-    assert np.allclose(vol[0], vol[1])  # stiffness does not enter
+        hard = sel & (grid.stiffness == 1)
+        np.testing.assert_allclose(capped[hard], expected_capped, rtol=0.03)
+        assert np.all(np.isnan(capped[sel & (grid.stiffness == 0)]))  # Vol-Max scoops hard
+    assert np.allclose(vol[0], vol[1])  # stiffness does not enter the geometry
 
 
 def test_scooping_up_a_slope_beats_scooping_down_it_and_deeper_beats_shallow():
@@ -34,14 +48,22 @@ def test_scooping_up_a_slope_beats_scooping_down_it_and_deeper_beats_shallow():
     hm = HeightMap(heights, hm.x0, hm.y0, hm.resolution)
     spec = GridSpec(x_count=1, y_count=1, yaw_count=8, depths=(0.03, 0.08), stiffnesses=(1,))
     grid = build_grid(spec)
-    vol = swept_intersection(grid, hm)
-    up = vol[(np.isclose(grid.yaw, 0.0)) & np.isclose(grid.depth, 0.08)][0]
-    down = vol[(np.isclose(grid.yaw, math.pi)) & np.isclose(grid.depth, 0.08)][0]
-    across = vol[(np.isclose(grid.yaw, math.pi / 2)) & np.isclose(grid.depth, 0.08)][0]
-    assert up > across > down > 0
+    vol = swept_intersection(grid, hm, UNBOUNDED)
+
+    def at(v, yaw, depth=0.08):
+        return v[(np.isclose(grid.yaw, yaw)) & np.isclose(grid.depth, depth)][0]
+
+    assert at(vol, 0.0) > at(vol, math.pi / 2) > at(vol, math.pi) > 0
     assert vol[np.isclose(grid.depth, 0.08)].min() > vol[np.isclose(grid.depth, 0.03)].max()
     ranking = rank_actions("vol-max", swept_volume=vol)
     assert grid.yaw[ranking.best()] == 0.0 and grid.depth[ranking.best()] == pytest.approx(0.08)
+    # Up a 20 deg face a deep cut rises above the bowl and bulldozes: the default model ranks
+    # the level and downhill cuts first and, shallow, still prefers going up the slope.
+    default = swept_intersection(grid, hm)
+    assert at(default, 3 * math.pi / 4) > at(default, math.pi / 2) > at(default, 0.0)
+    assert at(default, 0.0, 0.03) > at(default, math.pi, 0.03)
+    over = SweptVolumeModel(overflow_weight=0.0)
+    assert at(swept_intersection(grid, hm, over), 0.0) > at(default, 0.0)
 
 
 def test_vol_max_picks_the_mound_on_the_paper_grid():
@@ -50,7 +72,7 @@ def test_vol_max_picks_the_mound_on_the_paper_grid():
     heights = 0.08 + 0.06 * np.exp(-((gx - 0.12) ** 2 + (gy + 0.05) ** 2) / (2 * 0.04**2))
     hm = HeightMap(heights, hm.x0, hm.y0, hm.resolution)
     grid = deployment_grid()
-    vol = swept_intersection(grid, hm)
+    vol = swept_intersection(grid, hm, UNBOUNDED)
     assert vol.shape == (11_520,) and np.all(np.isfinite(vol))
     best = rank_actions("vol-max", swept_volume=vol).best()
     x, y, yaw, depth, _ = grid.action(best)
