@@ -159,3 +159,13 @@ def test_missing_model_or_data_is_exit_2(database, model_path, tmp_path, capsys)
     assert "scoop_diagnose: model" in capsys.readouterr().err
     assert diagnose.main([str(model_path), "--data", str(tmp_path / "none")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_trial_ranks_follow_the_table_ii_protocol():
+    task = synthetic.synth_tasks(TEST_PLANS[:1], n=12, seed=0)[0]
+    # A prior that orders the scoops from the smallest volume up: greedy tries the 7 below B
+    # first, so the best B-reaching action (the 5th largest) sits at rank 8 - k after k scoops.
+    greedy = diagnose.TaskGP(task, -task.volume, np.zeros((12, 12)), 1.0, 1e-5, adaptive=False)
+    attempts, ranks = diagnose.trial(greedy, task)
+    assert attempts == 8 == evaluate.deployment_attempts(greedy, task)
+    assert ranks == {"0": 8, "1": 7, "3": 5, "5": 3, "10": None}
