@@ -28,6 +28,7 @@ import numpy as np
 import pyarrow.parquet as pq
 from tqdm import tqdm
 
+from scoop_model.cli_args import int_in
 from scoop_model.dataset import file_metadata, make_row, write_table
 from scoop_model.terrain_plans import TerrainPlan, held_out_plans, offline_plans
 
@@ -153,9 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--db", required=True, choices=["offline", "test"])
     ap.add_argument("--out", required=True, help="output directory (one Parquet file per terrain)")
-    ap.add_argument("--scoops", type=int, default=100, help="scoops per terrain (paper: 100)")
-    ap.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) - 1))
-    ap.add_argument("--seed", type=int, default=0, help="plan and sampling seed")
+    ap.add_argument("--scoops", type=int_in(1, 100_000), default=100, help="scoops per terrain (paper: 100)")
+    ap.add_argument("--workers", type=int_in(1, 256), default=max(1, (os.cpu_count() or 2) - 1))
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0, help="plan and sampling seed")
     ap.add_argument("--terrains", default="", help="only these plan indices, e.g. 0-9,12 (default: all)")
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
@@ -165,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
         keep: set[int] = set()
         for part in args.terrains.split(","):
             lo, _, hi = part.partition("-")
+            if not (lo.isdigit() and (hi.isdigit() or not hi)):
+                ap.error(f"--terrains {args.terrains!r}: give plan indices such as 0-9,12")
             keep.update(range(int(lo), int(hi or lo) + 1))
         plans = [p for i, p in enumerate(plans) if i in keep]
     out = Path(args.out)
