@@ -308,7 +308,7 @@ class MissionNode(Node):
 
         self.ports.model = (
             str(self.get_parameter("models." + goal.policy.replace("-", "_")).value)
-            if goal.policy != "vol-max"
+            if policy_spec(goal.policy).uses_model
             else ""
         )
         self.ports.should_cancel = lambda: goal_handle.is_cancel_requested or self.ports.stop.is_set()

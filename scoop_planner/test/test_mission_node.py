@@ -175,9 +175,10 @@ def test_mission_result_topic_and_record_agree_and_bad_goals_are_answered(graph,
     g = start_mission_node(graph, tmp_path)
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=30)
 
-    bad = get_result(send_goal(client, goal(policy="random")), timeout=30).result
+    bad = get_result(send_goal(client, goal(policy="thompson")), timeout=30).result
     assert (
-        bad.error_code == CollectSample.Result.INVALID_GOAL and "codega-ucb, greedy, vol-max" in bad.error_msg
+        bad.error_code == CollectSample.Result.INVALID_GOAL
+        and "codega-ucb, greedy, vol-max, random" in bad.error_msg
     )
     bad = get_result(send_goal(client, goal(threshold=-1.0)), timeout=30).result
     assert bad.error_code == CollectSample.Result.INVALID_GOAL and "threshold_volume" in bad.error_msg
