@@ -21,7 +21,12 @@ Measured in scoop_sim (plan seed 0, trial terrains ``1000 * terrain``; runs/vm i
 the change that added this): the unbounded column (H = inf, w = 0, either stiffness) ranks
 first the deep cuts up steep faces, e.g. 1046 cm^3 swept for a scoop that held 45 cm^3 where
 level deep scoops held 137 cm^3 on average, and after the first scoop the walls of its own
-trench (swept 1500-1900 cm^3, held 0): it fell below a random policy.
+trench (swept 1500-1900 cm^3, held 0): it fell below a random policy. On the 15 plan-seed-0
+terrains (trial terrain ``1000 * terrain``, the committed B, budget 20, one trial each) the old
+score succeeded 33.3 % (15.33 attempts on average), random 60.0 % (9.87), this one 80.0 % (8.00);
+with a second trial (``1000 * terrain + 1``) this one 83.3 % (7.83), random 60.0 % (10.27),
+bootstrap 95 % intervals [66.6, 96.7] % and [36.7, 83.3] %. It loses where a fine material fills
+the bowl best from a deep cut up a face (Mixture Sand+Bedding, Bedding+Shredded Cardboard).
 """
 
 from __future__ import annotations
