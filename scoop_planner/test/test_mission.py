@@ -1,5 +1,7 @@
 """The mission loop against fake ports: a mock posterior and a scripted world."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -293,7 +295,8 @@ def test_vol_max_uses_the_height_map_not_the_model():
     assert world.support_sizes == [] and recorded[0][1] is None
     o = recorded[0][0]
     assert o.predicted_mean == 0 and o.acquisition > 0 and o.action.depth == pytest.approx(0.08)
-    assert o.action.yaw == 0.0  # up the +x slope
+    # Down the +x slope: up it a deep cut rises above the scoop body (vol_max.py); hard only.
+    assert o.action.yaw == pytest.approx(math.pi) and o.action.stiffness == 1
 
 
 def test_calibration_runs_before_the_first_scoop_only_for_a_new_mission():
@@ -327,3 +330,17 @@ def test_goal_validation():
     ]:
         with pytest.raises(PlannerError):
             validate_goal(*bad, "m")
+
+
+def test_random_policy_is_seeded_uses_no_model_and_draws_anew_each_attempt():
+    orders = []
+    for _ in range(2):
+        world = FakeWorld(good=set(), lure=0)
+        _result, recorded = run(world, policy="random", budget=4, rng=np.random.default_rng(5))
+        assert world.support_sizes == [] and all(r[1] is None for r in recorded)
+        orders.append([r[0].action for r in recorded])
+    assert orders[0] == orders[1]  # same generator seed, same actions
+    assert len({(a.x, a.y, a.yaw, a.depth, a.stiffness) for a in orders[0]}) > 1
+    other = FakeWorld(good=set(), lure=0)
+    _result, recorded = run(other, policy="random", budget=4, rng=np.random.default_rng(6))
+    assert [r[0].action for r in recorded] != orders[0]
