@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>scoop_bringup</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-torch</exec_depend>

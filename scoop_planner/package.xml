@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>scoop_bringup</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

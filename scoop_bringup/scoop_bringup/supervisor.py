@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from scoop_bringup.graph_spec import NodeSpec, command_line, inline_parameter_file
 
 DEFAULT_DOMAIN_ID = 42
+MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID whose Fast DDS ports are valid (default port mapping)
 
 
 def loopback_profile() -> str:
@@ -45,8 +46,8 @@ def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> 
     uses ``config/fastdds_loopback.xml`` (UDP on 127.0.0.1 only; see the file for why this
     beats ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
     """
-    if not 0 <= int(domain_id) <= 232:
-        raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {domain_id}")
+    if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(int(domain_id))
     if (

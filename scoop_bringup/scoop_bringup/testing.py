@@ -197,7 +197,8 @@ def wait_for_node(node, name: str, timeout: float = 30.0) -> None:
     raise TimeoutError(f"node {name} was not discovered within {timeout} s; seen: {node.get_node_names()}")
 
 
-def _wait_future(future, timeout: float, what: str):
+def wait_future(future, timeout: float, what: str):
+    """Wait for an rclpy future (a call, goal or result) and return its result."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
     if not done.wait(timeout):
@@ -207,17 +208,17 @@ def _wait_future(future, timeout: float, what: str):
 
 def call(client, request, timeout: float = 30.0):
     """Call a service and return its response."""
-    return _wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
+    return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
 
 
 def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None):
     """Send an action goal and return its (accepted or rejected) goal handle."""
-    return _wait_future(client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal")
+    return wait_future(client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal")
 
 
 def get_result(goal_handle, timeout: float = 60.0):
     """Wait for an accepted goal's result; returns the GetResult response (``.status``, ``.result``)."""
-    return _wait_future(goal_handle.get_result_async(), timeout, "action result")
+    return wait_future(goal_handle.get_result_async(), timeout, "action result")
 
 
 def receive(node, msg_type, topic: str, timeout: float = 30.0, qos: Any = 10, count: int = 1):

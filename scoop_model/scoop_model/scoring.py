@@ -31,6 +31,7 @@ class ScoreStatus(IntEnum):
     TOO_LARGE = 4
     UNKNOWN_OBSERVATION = 5
     MODEL_ERROR = 6
+    BUSY = 7
 
 
 class ScoringError(ModelError):

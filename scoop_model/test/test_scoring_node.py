@@ -8,13 +8,13 @@ import torch
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from scoop_bringup.testing import call, wait_for_service
+from scoop_bringup.testing import call, wait_for_service, wait_future
 from scoop_model import synthetic
 from scoop_model.conversions import request_to_msg
 from scoop_model.dataset import spec_to_json
 from scoop_model.deep_gp import DeepGP
 from scoop_model.features import Architecture, InputScaling
-from scoop_model.model_io import load_model, save_model
+from scoop_model.model_io import load_model, model_paths, save_model
 from scoop_model.scoring import Scorer, ScoreRequest
 from scoop_msgs.srv import ScoreActions
 
@@ -117,9 +117,65 @@ def test_scoring_node_serves_and_rejects(graph, ros_node, model_file, tmp_path):
     )
     out = call(params, SetParameters.Request(parameters=[bad_path]))
     assert not out.results[0].successful and "need both" in out.results[0].reason
+    # A truncated weights file is refused with its reason; the node keeps the old model.
+    truncated = tmp_path / "truncated"
+    header = save_model(
+        DeepGP(Architecture(), InputScaling()),
+        "codega",
+        truncated,
+        {"spec": spec_to_json(synthetic.SPEC)},
+        {},
+    )
+    weights = model_paths(header)[1]
+    weights.write_bytes(weights.read_bytes()[:1000])
+    bad_path.value.string_value = str(header)
+    out = call(params, SetParameters.Request(parameters=[bad_path]))
+    assert not out.results[0].successful and weights.name in out.results[0].reason, out.results[0].reason
+    assert call(client, request_to_msg(req)).model == "tiny"
     too_big = Parameter(
         name="max_candidates", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=10**7)
     )
     assert not call(params, SetParameters.Request(parameters=[too_big])).results[0].successful
     assert call(client, request_to_msg(req)).error_code == ScoreActions.Response.SUCCESS
     assert g.alive("scoop_scorer")
+
+
+def test_scoring_node_answers_busy_beyond_max_pending(graph, ros_node, model_file):
+    """With max_pending 1, a burst of requests gets answers (scores or BUSY), none is dropped."""
+    graph.start(
+        [
+            {
+                "package": "scoop_model",
+                "executable": "scoring_node",
+                "parameters": [{"model_path": str(model_file), "max_pending": 1, "num_threads": 1}],
+            }
+        ]
+    )
+    client = wait_for_service(ros_node, ScoreActions, "/scoop_scorer/score_actions", timeout=60)
+    rng = np.random.default_rng(1)
+    n = 1440  # a full grid's distinct patches: ~0.5 s of CNN each, so the burst overlaps
+    patches = rng.uniform(0, 1, (n, 4, 32, 32)).astype(np.float32)
+    msg = request_to_msg(ScoreRequest(np.arange(n), np.full(n, 0.05), np.zeros(n, int), patches))
+    futures = [client.call_async(msg) for _ in range(8)]
+    codes = [wait_future(f, 120, "score").error_code for f in futures]
+    ok, busy = ScoreActions.Response.SUCCESS, ScoreActions.Response.BUSY
+    assert set(codes) <= {ok, busy} and codes.count(ok) >= 2 and codes.count(busy) >= 1, codes
+    assert call(client, msg, timeout=60).error_code == ok  # idle again: served
+
+
+def test_scoring_node_exits_2_naming_a_bad_model(graph, model_file):
+    weights = model_paths(model_file)[1]
+    weights.write_bytes(weights.read_bytes()[:100])
+    g = graph.start(
+        [
+            {
+                "package": "scoop_model",
+                "executable": "scoring_node",
+                "name": "scoop_scorer",
+                "parameters": [{"model_path": str(model_file)}],
+            }
+        ]
+    )
+    assert g.wait_exit("scoop_scorer", timeout=60) == 2
+    lines = [line for line in g.output("scoop_scorer").splitlines() if line.strip()]
+    assert len(lines) == 1 and weights.name in lines[0] and "Traceback" not in lines[0], lines

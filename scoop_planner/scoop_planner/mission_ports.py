@@ -53,6 +53,7 @@ from scoop_planner.scoop_path import PHASE_NAMES
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 _PLAN_CODES = {1: "UNREACHABLE", 2: "JOINT_LIMIT", 3: "COLLISION", 4: "INVALID_REQUEST", 5: "DISCONTINUOUS"}
+BUSY_BACKOFF = (0.2, 3.0)  # s, first and longest wait before asking a busy server again
 _EXEC_SCOOPED = {ExecuteScoop.Result.FORCE_LIMIT, ExecuteScoop.Result.TRACKING_ERROR}
 
 
@@ -79,6 +80,33 @@ class PortConfig:
     max_force: float = 0.0  # N, ExecuteScoop limit; 0 = the driver's default
     max_tracking_error: float = 0.0  # m; 0 = the driver's default
     screen: bool = True  # screen actions with the local planner core before planning requests
+
+
+def retry_while_busy(
+    attempt: Callable[[float], Any],
+    is_busy: Callable[[Any], bool],
+    timeout: float,
+    stop: threading.Event,
+    gave_up: Callable[[Any], StageError],
+    backoff: tuple[float, float] = BUSY_BACKOFF,
+) -> Any:
+    """``attempt(seconds_left)`` until its answer is not busy, waiting with exponential backoff.
+
+    The first wait is ``backoff[0]`` s, each next one doubles, up to ``backoff[1]`` s; the whole
+    exchange ends within ``timeout`` s: the last busy answer becomes ``gave_up(answer)``, raised.
+    StageError(CANCELED) as soon as ``stop`` is set.
+    """
+    end = time.monotonic() + timeout
+    delay = backoff[0]
+    while True:
+        answer = attempt(max(0.1, end - time.monotonic()))
+        if not is_busy(answer):
+            return answer
+        if time.monotonic() + delay >= end:
+            raise gave_up(answer)
+        if stop.wait(delay):
+            raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+        delay = min(2 * delay, backoff[1])
 
 
 class RosPorts:
@@ -135,6 +163,18 @@ class RosPorts:
         if future.exception() is not None:
             raise StageError(code, f"{what}: {client.srv_name} failed: {future.exception()}")
         return future.result()
+
+    def _call_unless_busy(self, client, request, timeout: float, code: MissionCode, what: str, busy: int):
+        """``_call``, asked again with backoff (``retry_while_busy``) while the server answers ``busy``."""
+        return retry_while_busy(
+            lambda left: self._call(client, request, left, code, what),
+            lambda res: res.error_code == busy,
+            timeout,
+            self.stop,
+            lambda res: StageError(
+                code, f"{what}: {client.srv_name} stayed busy for {timeout:g} s: {res.error_msg}"
+            ),
+        )
 
     # -- ports --------------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -202,7 +242,14 @@ class RosPorts:
             req.support_depth = float64_array(support.depth)
             req.support_stiffness = support.stiffness.astype(np.uint8).tobytes()
             req.support_volume = float64_array(support.volume)
-        res = self._call(self._score, req, self.config.score_timeout, MissionCode.SCORING_FAILED, "scoring")
+        res = self._call_unless_busy(
+            self._score,
+            req,
+            self.config.score_timeout,
+            MissionCode.SCORING_FAILED,
+            "scoring",
+            ScoreActions.Response.BUSY,
+        )
         if res.error_code != ScoreActions.Response.SUCCESS:
             raise StageError(
                 MissionCode.SCORING_FAILED, f"scoring failed ({res.error_code}): {res.error_msg}"
