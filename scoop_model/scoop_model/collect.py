@@ -125,28 +125,66 @@ def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[i
     return plan.terrain_id, len(rows), time.perf_counter() - t0
 
 
-def main(argv: list[str] | None = None) -> int:
+IMAGE_SIZE = {"width": (64, 1920), "height": (48, 1080)}  # px, as scoop_sim's sim_node camera parameters
+
+
+def terrain_indices(text: str) -> list[int]:
+    """argparse type of ``--terrains``: "0-9,12" -> [0, ..., 9, 12] (ranges inclusive, low-high)."""
+    keep: set[int] = set()
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        if not (lo.isdigit() and (hi.isdigit() if dash else True)):
+            raise argparse.ArgumentTypeError(
+                f"{part!r} is not a plan index or range; give e.g. 0-9,12 (indices from 0)"
+            )
+        first, last = int(lo), int(hi) if dash else int(lo)
+        if last < first:
+            raise argparse.ArgumentTypeError(f"range {part!r} is empty; write it low-high")
+        keep.update(range(first, last + 1))
+    return sorted(keep)
+
+
+def parser() -> argparse.ArgumentParser:
+    from scoop_bringup.cli_args import int_in
+
     ap = argparse.ArgumentParser(
         prog="scoop_collect", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--db", required=True, choices=["offline", "test"])
     ap.add_argument("--out", required=True, help="output directory (one Parquet file per terrain)")
-    ap.add_argument("--scoops", type=int, default=100, help="scoops per terrain (paper: 100)")
-    ap.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) - 1))
-    ap.add_argument("--seed", type=int, default=0, help="plan and sampling seed")
-    ap.add_argument("--terrains", default="", help="only these plan indices, e.g. 0-9,12 (default: all)")
-    ap.add_argument("--width", type=int, default=640)
-    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--scoops", type=int_in(1, 100_000), default=100, help="scoops per terrain (paper: 100)")
+    ap.add_argument("--workers", type=int_in(1, 256), default=max(1, (os.cpu_count() or 2) - 1))
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0, help="plan and sampling seed")
+    ap.add_argument(
+        "--terrains",
+        type=terrain_indices,
+        default=None,
+        help="only these plan indices, e.g. 0-9,12 (default: all)",
+    )
+    for name, (lo, hi) in IMAGE_SIZE.items():
+        ap.add_argument(
+            f"--{name}", type=int_in(lo, hi), default={"width": 640, "height": 480}[name], help="px"
+        )
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
     plans = plans_for(args.db, args.seed)
-    if args.terrains:
-        keep: set[int] = set()
-        for part in args.terrains.split(","):
-            lo, _, hi = part.partition("-")
-            keep.update(range(int(lo), int(hi or lo) + 1))
-        plans = [p for i, p in enumerate(plans) if i in keep]
+    if args.terrains is not None:
+        outside = [i for i in args.terrains if i >= len(plans)]
+        if outside:
+            ap.error(
+                f"argument --terrains: plan {outside[0]} does not exist; the {args.db} database has "
+                f"plans 0-{len(plans) - 1}"
+            )
+        plans = [plans[i] for i in args.terrains]
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"argument --out: cannot create {out} ({exc.strerror})")
     (out / "plan.json").write_text(
         json.dumps(
             {

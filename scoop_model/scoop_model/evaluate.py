@@ -27,9 +27,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from scoop_bringup.cli_args import finite_or_none, int_in
 from scoop_model.dataset import load_tasks, spec_from_json
 from scoop_model.errors import ModelError
-from scoop_model.model_io import LoadedModel, load_model
+from scoop_model.model_files import load_one_model
+from scoop_model.model_io import LoadedModel
 from scoop_model.tasks import Task
 from scoop_model.terrain_plans import MIN_SCOOPABLE_B, left_out_by_paper
 
@@ -205,7 +207,8 @@ def write_outputs(result: dict, out: Path, command: str) -> str:
                         t["attempts"],
                     ]
                 )
-    (out / "results.json").write_text(json.dumps({"command": command, **result}, indent=1, default=float))
+    results = json.loads(json.dumps({"command": command, **result}, default=float))
+    (out / "results.json").write_text(json.dumps(finite_or_none(results), indent=1, allow_nan=False))
     plot_reductions(result["reductions"], out / "mae_reduction.png")
     return md
 
@@ -240,14 +243,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", required=True, help="directory for tables.md, CSVs, results.json, mae_reduction.png"
     )
-    ap.add_argument("--draws", type=int, default=10, help="random query/support draws per terrain")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--draws", type=int_in(1, 10_000), default=10, help="random query/support draws per terrain"
+    )
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0)
+    ap.add_argument("--threads", type=int_in(1, 256), default=2, help="torch CPU threads")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
-        models = [load_model(p) for p in args.models]
+        models = [load_one_model(p) for p in args.models]
         specs = {json.dumps(m.header["patch"]["spec"], sort_keys=True) for m in models}
         if len(specs) != 1:
             raise ModelError(f"the models use different patch specs ({len(specs)}); evaluate them separately")

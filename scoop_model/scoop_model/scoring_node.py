@@ -37,11 +37,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
-from safetensors import SafetensorError
 
 from scoop_model.conversions import fill_error, fill_response, request_from_msg
 from scoop_model.errors import ModelError
-from scoop_model.model_io import LoadedModel, load_model, model_paths
+from scoop_model.model_files import load_one_model
+from scoop_model.model_io import LoadedModel
 from scoop_model.scoring import Scorer, ScoreStatus, ScoringError
 from scoop_msgs.srv import ScoreActions
 
@@ -65,24 +65,6 @@ def _int_range(lo: int, hi: int) -> list[IntegerRange]:
 
 REQUEST_QUEUE_DEPTH = 100  # middleware history of ~/score_actions: above max_pending's maximum
 MAX_PENDING_LIMIT = 64
-
-# What reading a damaged or foreign model file raises besides ModelError: safetensors'
-# parse errors, missing header keys, wrong types, size-mismatched tensors, unreadable files.
-_LOAD_ERRORS = (SafetensorError, KeyError, TypeError, ValueError, RuntimeError, OSError)
-
-
-def load_one_model(path: str, name: str | None = None) -> LoadedModel:
-    """``model_io.load_model`` with every failure a one-line ``ModelError`` naming the file."""
-    try:
-        return load_model(path, name=name)
-    except (ModelError, *_LOAD_ERRORS) as exc:
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        if isinstance(exc, ModelError) and str(path) in reason:
-            raise ModelError(reason) from exc
-        if not isinstance(exc, ModelError):
-            reason = f"{type(exc).__name__}: {reason}"
-        header, weights = model_paths(path)
-        raise ModelError(f"model {header} (weights {weights.name}): {reason}") from exc
 
 
 def load_models(model_path: str, extra: list[str]) -> tuple[dict[str, LoadedModel], str]:

@@ -13,8 +13,9 @@ from scoop_model.dataset import spec_to_json
 from scoop_model.deep_gp import DeepGP
 from scoop_model.errors import ModelError
 from scoop_model.features import Architecture, InputScaling
+from scoop_model.model_files import load_one_model
 from scoop_model.model_io import model_paths, save_model
-from scoop_model.scoring_node import load_models, load_one_model
+from scoop_model.scoring_node import load_models
 
 
 def save_tiny(path, arch: Architecture | None = None):
@@ -79,3 +80,21 @@ def test_a_bad_model_is_one_model_error_naming_the_file(kind, tmp_path):
 def test_a_good_model_loads(tmp_path):
     models, default = load_models(str(save_tiny(tmp_path / "good")), [""])
     assert default == "good" and list(models) == ["good"]
+
+
+def test_scoop_evaluate_names_a_bad_model_in_one_line(tmp_path, capsys):
+    from scoop_model.evaluate import main
+
+    path, named = damage("truncated", tmp_path)
+    assert main(["--data", str(tmp_path / "none"), "--models", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named.name in err[0] and not (tmp_path / "o").exists(), err
+
+
+@pytest.mark.parametrize("flags", [["--draws", "0"], ["--threads", "0"], ["--seed", "-1"], ["--draws", "x"]])
+def test_scoop_evaluate_refuses_bad_values(flags, tmp_path, capsys):
+    from scoop_model.evaluate import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--data", "d", "--models", "m", "--out", str(tmp_path / "o"), *flags])
+    assert exit_.value.code == 2 and "argument " + flags[0] in capsys.readouterr().err

@@ -44,6 +44,8 @@ from scoop_perception.observation_store import ObservationStore
 from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
 from scoop_perception.tray_geometry import valid_depth_mask
 
+MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
+
 SENSOR_QOS = {
     "reliable": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE),
     "best_effort": qos_profile_sensor_data,
@@ -210,12 +212,13 @@ class CaptureNode(Node):
         requested_at = time.monotonic()
         request_stamp = self.get_clock().now().nanoseconds * 1e-9
         timeout = (
-            request.timeout if request.timeout > 0 else float(self.get_parameter("capture.timeout").value)
+            request.timeout if request.timeout != 0 else float(self.get_parameter("capture.timeout").value)
         )
-        if not np.isfinite(timeout) or timeout > 600:
-            response.error_code = CaptureObservation.Response.TIMEOUT
+        if not (np.isfinite(timeout) and 0 < timeout <= MAX_TIMEOUT_S):
+            response.error_code = CaptureObservation.Response.INVALID_REQUEST
             response.error_msg = (
-                f"timeout must be a finite number of seconds in (0, 600]; got {request.timeout}"
+                f"timeout must be a finite number of seconds in (0, {MAX_TIMEOUT_S:g}], or 0 for the "
+                f"node's default; got {request.timeout}"
             )
             return response
         pair = self._wait_pair(requested_at, request_stamp, timeout)

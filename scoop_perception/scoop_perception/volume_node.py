@@ -121,7 +121,7 @@ class VolumeNode(Node):
     def _on_calibrate(self, request: CalibrateEmpty.Request, response: CalibrateEmpty.Response):
         frames = int(request.frames) or int(self.get_parameter("calibrate.frames").value)
         if frames > 100:
-            response.error_code = CalibrateEmpty.Response.INVALID_OBSERVATION
+            response.error_code = CalibrateEmpty.Response.INVALID_REQUEST
             response.error_msg = f"frames must be at most 100; got {frames}"
             return response
         try:

@@ -92,6 +92,14 @@ def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
     # No images yet: a capture times out with a sentence.
     reply = call(capture, CaptureObservation.Request(timeout=0.3))
     assert reply.error_code == CaptureObservation.Response.TIMEOUT and "no synchronised" in reply.error_msg
+    # A timeout outside (0, 600] s is refused at once, not replaced by the default.
+    for bad in (float("nan"), -1.0, float("inf"), 601.0):
+        reply = call(capture, CaptureObservation.Request(timeout=bad), timeout=5)
+        assert (
+            reply.error_code == CaptureObservation.Response.INVALID_REQUEST and "(0, 600]" in reply.error_msg
+        )
+    reply = call(calibrate, CalibrateEmpty.Request(frames=101), timeout=5)
+    assert reply.error_code == CalibrateEmpty.Response.INVALID_REQUEST and "at most 100" in reply.error_msg
 
     # Terrain, depth in millimetres: one observation, metric 32FC1.
     camera.show(terrain_rgb, terrain_depth, "16UC1")

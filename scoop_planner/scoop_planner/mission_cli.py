@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from scoop_bringup.cli_args import finite_or_none
 from scoop_planner.mission import MissionCode
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
@@ -108,38 +109,108 @@ def format_attempt(o) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
+def mission_id_arg(text: str) -> str:
+    """argparse type of ``--mission-id``: empty (a new id) or a valid record name."""
+    from scoop_planner.errors import PlannerError
+    from scoop_planner.mission_record import validate_mission_id
+
+    if not text:
+        return text
+    try:
+        return validate_mission_id(text)
+    except PlannerError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def parser() -> argparse.ArgumentParser:
+    """scoop_mission's flags; every value is checked here, before anything is started or written."""
+    from scoop_bringup.cli_args import float_in, int_in
+    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID
+    from scoop_planner.decision import POLICIES
+
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
     ap.add_argument("--no-graph", action="store_true", help="use a graph that is already running")
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a free-ish one)")
-    ap.add_argument("--seed", type=int, default=3, help="terrain seed; picks one of the 15 test terrains")
-    ap.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD, help="required volume B, m^3")
-    ap.add_argument("--budget", type=int, default=20)
+    ap.add_argument(
+        "--domain-id",
+        type=int_in(0, MAX_DOMAIN_ID),
+        default=None,
+        help=f"ROS_DOMAIN_ID (default: a free-ish one; with --no-graph $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID}, "
+        "as scoop_launch)",
+    )
+    ap.add_argument(
+        "--seed", type=int_in(0, 2**32 - 1), default=3, help="terrain seed; picks one of the 15 test terrains"
+    )
+    ap.add_argument(
+        "--threshold",
+        type=float_in(0.0, None, low_open=True),
+        default=DEFAULT_THRESHOLD,
+        help="required volume B, m^3 (> 0)",
+    )
+    ap.add_argument(
+        "--budget", type=int_in(0, 2**16 - 1), default=20, help="attempt budget, 0..65535 (0 = 20)"
+    )
     ap.add_argument(
         "--policy",
         default="auto",
-        help="codega-ucb | greedy | vol-max | auto (codega-ucb with scoop_model's default model, "
-        "vol-max while there is none)",
+        choices=["auto", *POLICIES],
+        help="auto = codega-ucb with scoop_model's default model, vol-max while there is none",
     )
-    ap.add_argument("--gamma", type=float, default=-1.0, help="UCB weight; negative = 2.0")
-    ap.add_argument("--mission-id", default="", help="resume this mission id (or name a new one)")
+    ap.add_argument("--gamma", type=float_in(None, None), default=-1.0, help="UCB weight; negative = 2.0")
+    ap.add_argument(
+        "--mission-id", type=mission_id_arg, default="", help="resume this mission id (or name a new one)"
+    )
     ap.add_argument("--out", default="", help="output folder (default runs/mission-<time>)")
-    ap.add_argument("--timeout", type=float, default=1800.0, help="s to wait for the mission")
+    ap.add_argument(
+        "--timeout",
+        type=float_in(0.0, 7 * 86400.0, low_open=True),
+        default=1800.0,
+        help="s to wait for the mission",
+    )
+    return ap
+
+
+def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = None) -> int:
+    """The ROS domain: --domain-id; with --no-graph the running graph's ($ROS_DOMAIN_ID, as
+    scoop_launch); else one picked from the pid for the graph this command starts."""
+    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID
+
+    env = os.environ if environ is None else environ
+    if args.domain_id is not None:
+        return args.domain_id
+    if args.no_graph:
+        return int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
+    return 100 + os.getpid() % 100
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
+    from scoop_bringup.supervisor import MAX_DOMAIN_ID, graph_environment
+
+    try:
+        domain = mission_domain(args)
+    except ValueError:
+        domain = -1
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        ap.error(
+            f"$ROS_DOMAIN_ID is {os.environ.get('ROS_DOMAIN_ID')!r}, not in 0..{MAX_DOMAIN_ID}; give --domain-id"
+        )
+    try:
+        out = Path(args.out or f"runs/mission-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"--out {args.out}: cannot create the folder ({exc.strerror})")
     if args.policy == "auto":
         args.policy = "codega-ucb" if default_model_exists() else "vol-max"
         if args.policy == "vol-max":
             print("[mission] scoop_model has no default model yet: running the vol-max policy")
 
-    out = Path(args.out or f"runs/mission-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
     supervisor = None
     if not args.no_graph:
         from scoop_bringup.graph_spec import load_graph
         from scoop_bringup.launch_cli import resolve_graph
-        from scoop_bringup.supervisor import Supervisor, graph_environment
+        from scoop_bringup.supervisor import Supervisor
 
         specs = load_graph(resolve_graph(args.graph))
         for spec in specs:
@@ -151,22 +222,18 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"[mission] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={domain}; log {out / 'graph.log'}"
         )
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    if supervisor is not None:
-        from scoop_bringup.supervisor import graph_environment
-
-        for k, v in graph_environment(domain).items():
-            if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
-                os.environ[k] = v
+    for k, v in graph_environment(domain).items():  # the domain and discovery of the graph's nodes
+        if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
+            os.environ[k] = v
     try:
-        return _run(args, out)
+        return _run(args, out, domain)
     finally:
         if supervisor is not None:
             supervisor.stop()
             print("[mission] graph stopped")
 
 
-def _run(args: argparse.Namespace, out: Path) -> int:
+def _run(args: argparse.Namespace, out: Path, domain: int) -> int:
     import rclpy
     from rclpy.action import ActionClient
     from rclpy.executors import MultiThreadedExecutor
@@ -189,7 +256,7 @@ def _run(args: argparse.Namespace, out: Path) -> int:
     def call(srv_type, name, request, timeout=60.0):
         client = node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=60.0):
-            raise RuntimeError(f"service {name} did not appear within 60 s")
+            raise RuntimeError(f"service {name} did not appear within 60 s in ROS_DOMAIN_ID={domain}")
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
@@ -233,7 +300,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
         if not client.wait_for_server(timeout_sec=60.0):
-            print("[mission] /scoop_mission/collect_sample did not appear within 60 s")
+            print(
+                f"[mission] /scoop_mission/collect_sample did not appear within 60 s in ROS_DOMAIN_ID={domain}"
+            )
             return 1
         goal = CollectSample.Goal(
             threshold_volume=args.threshold, max_attempts=args.budget, policy=args.policy, gamma=args.gamma,
@@ -273,7 +342,8 @@ def _run(args: argparse.Namespace, out: Path) -> int:
             f"{res.composition}: {', '.join(res.materials)} | {args.policy}, B = {args.threshold * 1e6:.0f} cm$^3$ | "
             f"{'success' if r.success else MissionCode(r.error_code).name} after {r.attempts}"
         )
-        draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
+        if r.error_code != MissionCode.INVALID_GOAL:  # a refused goal scooped nothing to draw
+            draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
         summary = {
             "terrain": {"id": res.terrain_id, "composition": res.composition, "materials": list(res.materials)},
             "goal": {"threshold_volume": args.threshold, "budget": args.budget, "policy": args.policy},
@@ -289,8 +359,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
                 for o in r.outcomes
             ],
         }  # fmt: skip
-        (out / "result.json").write_text(json.dumps(summary, indent=1))
-        print(f"[mission] figure {out / 'attempts.png'}; summary {out / 'result.json'}")
+        (out / "result.json").write_text(json.dumps(finite_or_none(summary), indent=1, allow_nan=False))
+        figure = f"figure {out / 'attempts.png'}; " if r.error_code != MissionCode.INVALID_GOAL else ""
+        print(f"[mission] {figure}summary {out / 'result.json'}")
         return 0 if r.success or r.error_code == MissionCode.BUDGET_EXHAUSTED else 1
     except (RuntimeError, KeyboardInterrupt) as err:
         print(f"[mission] stopped: {err}")

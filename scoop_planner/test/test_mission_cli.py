@@ -1,0 +1,68 @@
+"""scoop_mission's command line: every bad value is refused before anything is started or written."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from scoop_planner import mission_cli
+from scoop_planner.mission_cli import main, mission_domain, parser
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        ["--budget", "-1"],
+        ["--budget", "70000"],
+        ["--seed", "-3"],
+        ["--seed", "abc"],
+        ["--gamma", "nan"],
+        ["--gamma", "inf"],
+        ["--threshold", "0"],
+        ["--threshold", "-1e-5"],
+        ["--threshold", "nan"],
+        ["--domain-id", "999"],
+        ["--domain-id", "-1"],
+        ["--timeout", "0"],
+        ["--policy", "best"],
+        ["--mission-id", "../../etc/passwd"],
+    ],
+)
+def test_a_bad_value_exits_2_with_one_sentence_before_any_side_effect(flags, tmp_path, capsys, monkeypatch):
+    started = []
+    monkeypatch.setattr(mission_cli, "_run", lambda *a: started.append(a) or 0)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_:
+        main([*flags, "--out", str(out), "--no-graph"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("scoop_mission: error: argument " + flags[0]), err
+    assert "Traceback" not in "\n".join(err) and not out.exists() and not started
+
+
+def test_an_output_folder_that_cannot_be_made_is_refused(capsys, monkeypatch):
+    monkeypatch.setattr(mission_cli, "_run", lambda *a: pytest.fail("started"))
+    with pytest.raises(SystemExit) as exit_:
+        main(["--out", "/dev/null/x", "--no-graph"])
+    assert exit_.value.code == 2 and "--out /dev/null/x" in capsys.readouterr().err
+
+
+def test_no_graph_uses_the_running_graphs_domain():
+    ap = parser()
+    assert mission_domain(ap.parse_args(["--no-graph"]), {"ROS_DOMAIN_ID": "17"}) == 17
+    assert mission_domain(ap.parse_args(["--no-graph"]), {}) == 42  # scoop_launch's default
+    assert mission_domain(ap.parse_args(["--no-graph", "--domain-id", "5"]), {"ROS_DOMAIN_ID": "17"}) == 5
+
+
+def test_good_values_parse():
+    args = parser().parse_args(["--budget", "0", "--gamma", "-1", "--threshold", "4e-5", "--seed", "14"])
+    assert (args.budget, args.gamma, args.threshold, args.seed) == (0, -1.0, 4e-5, 14)
+
+
+def test_result_json_has_no_nan():
+    from scoop_bringup.cli_args import finite_or_none
+
+    text = json.dumps(finite_or_none({"a": [math.nan, 1.0, {"b": math.inf}]}), allow_nan=False)
+    assert json.loads(text) == {"a": [None, 1.0, {"b": None}]}
