@@ -36,7 +36,14 @@ from scoop_planner.decision import POLICIES, policy_spec
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import Attempt, Mission, MissionCode, MissionResult, validate_goal
 from scoop_planner.mission_ports import PortConfig, RosPorts
-from scoop_planner.mission_record import MissionRecordWriter, read_record, record_path, validate_mission_id
+from scoop_planner.mission_record import (
+    MissionRecordWriter,
+    parameter_changes,
+    parameter_header,
+    read_record,
+    record_path,
+    validate_mission_id,
+)
 
 OUTCOMES_TOPIC = "/scoop/outcomes"
 _DEFAULT_PORTS = PortConfig()
@@ -151,6 +158,16 @@ class MissionNode(Node):
             _describe("ExecuteScoop tracking limit, m; 0 = default", 0.0, 1.0),
         )
 
+    def _parameter_values(self) -> dict:
+        """Every parameter of this node (name -> value), as the record's header keeps them."""
+        return {
+            name: list(p.value)
+            if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist")
+            else p.value
+            for name, p in self._parameters.items()
+            if name != "use_sim_time"
+        }
+
     def _value(self, name: str, overrides: dict | None = None):
         if overrides and name in overrides:
             return overrides[name]
@@ -254,9 +271,19 @@ class MissionNode(Node):
         patches: dict[int, np.ndarray] = {}
         if path.exists():
             try:
-                rec = read_record(path)
+                rec = read_record(path, mission_id)
             except PlannerError as err:
+                log.error(f"mission {mission_id}: {err}")
                 return self._fail(goal_handle, MissionCode.RECORD_FAILED, str(err), mission_id)
+            changes = parameter_changes(rec.metadata, self._parameter_values())
+            if changes:
+                return self._fail(
+                    goal_handle,
+                    MissionCode.RECORD_FAILED,
+                    f"mission {mission_id} was recorded with other parameters ({'; '.join(changes)}); "
+                    "resume it with the recorded ones or give a new mission_id",
+                    mission_id,
+                )
             recorded_b = rec.metadata.get("threshold_volume")
             if recorded_b is not None and abs(float(recorded_b) - goal.threshold_volume) > 1e-12:
                 return self._fail(
@@ -280,6 +307,7 @@ class MissionNode(Node):
                     "policy": goal.policy,
                     "gamma": repr(goal.gamma),
                     "max_attempts": str(goal.max_attempts),
+                    **parameter_header(self._parameter_values()),
                 },
             )
         except PlannerError as err:

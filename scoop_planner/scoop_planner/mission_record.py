@@ -16,15 +16,28 @@ record ``scoop_mission``. Messages are CDR-encoded with the message definitions 
 the file (any MCAP/rosbag2 reader decodes them); encoding uses mcap-ros2-support's
 serializer, which produces the bytes rclpy's serializer does (checked by the tests).
 
-The file is written without chunks, so every flushed message is on disk; a file cut off by
-a crash is read up to its last complete record. Reopening a record to resume copies its
-complete records into a fresh file that atomically replaces the old one, then appends.
-Imports no rclpy.
+Integrity: after an attempt's two messages comes an MCAP metadata record ``scoop_attempt``
+(``attempt``, ``sha256`` of the mission id, the attempt number and both messages' bytes),
+written and fsync'd with them. ``read_record(path, mission_id)`` checks the record's mission
+id (header and every outcome) and every attempt's checksum, in order: a foreign record, a
+damaged or unchecksummed attempt, or a finished file that cannot be read to its end is a
+``RecordError`` naming the attempt, and nothing after it is trusted. The one thing tolerated
+is what a crash leaves: a file cut inside its last attempt's bytes (that attempt was never
+published, since the mission publishes only after the fsync) is read up to the attempt before.
+
+The file is written without chunks, so every flushed message is on disk. ``close()`` (a
+mission's end, or the node's clean stop) finishes it with summary and footer, and any MCAP
+reader opens it (``mcap.reader.make_reader(f).iter_messages()``). A file left by a crash has
+no footer: read it with ``read_record(path)`` or with mcap's stream reader as it streams,
+``[r for r in mcap.stream_reader.StreamReader(f).records]`` up to the ``McapError``/``EOFError``
+at the cut. Reopening a record to resume copies its verified attempts into a fresh file that
+atomically replaces the old one, then appends. Imports no rclpy.
 """
 
 from __future__ import annotations
 
 import array
+import hashlib
 import os
 import re
 import time
@@ -47,6 +60,7 @@ from scoop_planner.errors import PlannerError
 OUTCOME_TOPIC = "/scoop/outcomes"
 SUPPORT_TOPIC = "/scoop/support_patches"
 METADATA_NAME = "scoop_mission"
+ATTEMPT_METADATA = "scoop_attempt"  # per attempt: {"attempt": n, "sha256": hex}
 _MISSION_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 
 
@@ -198,43 +212,189 @@ class RecordedMission:
     truncated: bool = False
 
 
-def _raw_records(path: Path) -> tuple[list[tuple[str, Message]], dict[str, str], bool]:
-    """(topic, message) pairs and the metadata of a possibly cut-off MCAP file."""
+def attempt_checksum(mission_id: str, attempt: int, patch_data: bytes, outcome_data: bytes) -> str:
+    """sha256 (hex) of one attempt: mission id, attempt number, patch and outcome message bytes."""
+    h = hashlib.sha256()
+    for part in (mission_id.encode(), str(int(attempt)).encode(), patch_data, outcome_data):
+        h.update(len(part).to_bytes(8, "little"))
+        h.update(part)
+    return h.hexdigest()
+
+
+def header_checksum(metadata: dict[str, str]) -> str:
+    """sha256 (hex) of the ``scoop_mission`` metadata (every key but ``sha256``, sorted)."""
+    h = hashlib.sha256()
+    for key in sorted(k for k in metadata if k != "sha256"):
+        for part in (key.encode(), str(metadata[key]).encode()):
+            h.update(len(part).to_bytes(8, "little"))
+            h.update(part)
+    return h.hexdigest()
+
+
+PARAMETER_PREFIX = "param."  # header keys of the mission node's parameters
+# Parameters a resumed mission must share with its record: they define the actions and the
+# model the recorded support set belongs to. The rest (timeouts, service names) may change.
+BINDING_PARAMETERS = ("grid.", "tray.", "models.")
+
+
+def parameter_header(parameters: dict[str, Any]) -> dict[str, str]:
+    """Header entries (``param.<name>``: repr) of the mission node's parameters."""
+    return {PARAMETER_PREFIX + name: repr(value) for name, value in sorted(parameters.items())}
+
+
+def parameter_changes(recorded: dict[str, str], parameters: dict[str, Any]) -> list[str]:
+    """``name: recorded -> now`` for each binding parameter that differs from the record's."""
+    now = parameter_header(parameters)
+    changes = []
+    for key in sorted(set(recorded) | set(now)):
+        name = key[len(PARAMETER_PREFIX) :]
+        if key.startswith(PARAMETER_PREFIX) and name.startswith(BINDING_PARAMETERS):
+            if recorded.get(key) != now.get(key):
+                changes.append(f"{name}: {recorded.get(key, 'unset')} -> {now.get(key, 'unset')}")
+    return changes
+
+
+@dataclass
+class _Attempt:
+    """The raw records of one attempt: its messages (topic -> Message) and its checksum record."""
+
+    messages: dict[str, Message] = field(default_factory=dict)
+    checksum: str = ""
+    size: int = 0  # bytes of its records in the file
+
+
+@dataclass
+class _RawRecord:
+    attempts: dict[int, _Attempt]
+    metadata: dict[str, str]
+    truncated: bool
+    unread_bytes: int  # bytes after the last record read (0 when the file was read to its end)
+    finished: bool  # the file ends with MCAP's magic (closed by the writer)
+
+
+def _raw_records(path: Path) -> _RawRecord:
+    """The attempts and metadata of a possibly cut-off MCAP file, as stored."""
     channels: dict[int, str] = {}
-    messages: list[tuple[str, Message]] = []
+    attempts: dict[int, _Attempt] = {}
     metadata: dict[str, str] = {}
     truncated = False
+    size = path.stat().st_size
+    position = 0
     with open(path, "rb") as stream:
+        finished = size > 8 and (stream.seek(size - 8), stream.read(8))[1] == b"\x89MCAP0\r\n"
+        stream.seek(0)
         try:
             for record in StreamReader(stream, skip_magic=False).records:
+                length, position = stream.tell() - position, stream.tell()
                 if isinstance(record, Channel):
                     channels[record.id] = record.topic
                 elif isinstance(record, Message) and record.channel_id in channels:
-                    messages.append((channels[record.channel_id], record))
+                    a = attempts.setdefault(int(record.sequence), _Attempt())
+                    a.messages[channels[record.channel_id]] = record
+                    a.size += length
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata.update(record.metadata)
+                elif isinstance(record, Metadata) and record.name == ATTEMPT_METADATA:
+                    try:
+                        a = attempts.setdefault(int(record.metadata.get("attempt", "")), _Attempt())
+                    except ValueError:
+                        continue
+                    a.checksum = record.metadata.get("sha256", "")
+                    a.size += length
         except (McapError, EOFError, ValueError, IndexError, OSError) as exc:
-            if not messages and not metadata and path.stat().st_size > 8:
+            if not attempts and not metadata and size > 8:
                 # Nothing readable at all: not a mission record.
-                raise RecordError(f"{path} is not a readable MCAP mission record: {exc}") from exc
+                raise RecordError(
+                    f"{path} ({size} bytes) is not a readable MCAP mission record: "
+                    f"{type(exc).__name__}{f' {exc}' if str(exc) else ''}"
+                ) from exc
             truncated = True
-    return messages, metadata, truncated
+    return _RawRecord(attempts, metadata, truncated, size - position if truncated else 0, finished)
 
 
-def read_record(path: str | os.PathLike) -> RecordedMission:
-    """Read a mission record, tolerating a cut-off tail; outcomes sorted by attempt."""
+def _verified(raw: _RawRecord, path: Path, mission_id: str | None) -> list[tuple[int, _Attempt]]:
+    """The record's attempts in order, each checked; RecordError naming the first bad one.
+
+    ``mission_id`` (when given) must be the record's (header and every outcome). Every attempt
+    needs its checksum; the last one may lack it only if the file was cut inside its bytes (a
+    crash while it was written: it is dropped, it was never published).
+    """
+    if raw.metadata and raw.metadata.get("sha256") != header_checksum(raw.metadata):
+        raise RecordError(
+            f"{path}: the mission header (id, goal, graph parameters) does not match its checksum: "
+            "the record is damaged from attempt 1 on"
+        )
+    recorded_id = raw.metadata.get("mission_id")
+    if mission_id is not None and recorded_id is not None and recorded_id != mission_id:
+        raise RecordError(
+            f"{path} is the record of mission {recorded_id!r}, not {mission_id!r}: a foreign record; "
+            "move it away or resume that mission by its own id"
+        )
+    expected_id = mission_id if mission_id is not None else recorded_id
+    numbers = sorted(raw.attempts)
+    good: list[tuple[int, _Attempt]] = []
+    largest = 0
+    for i, n in enumerate(numbers):
+        a = raw.attempts[n]
+        last = i == len(numbers) - 1
+        if not a.checksum and last and raw.truncated:
+            break  # the attempt being written when the process died
+        outcome = a.messages.get(OUTCOME_TOPIC)
+        patch = a.messages.get(SUPPORT_TOPIC)
+        if outcome is None or not a.checksum:
+            raise RecordError(
+                f"{path}: attempt {n} is incomplete (no {'outcome' if outcome is None else 'checksum'}): "
+                f"the record is damaged from attempt {n} on"
+            )
+        id_for_sum = expected_id if expected_id is not None else ""
+        if a.checksum != attempt_checksum(id_for_sum, n, patch.data if patch else b"", outcome.data):
+            raise RecordError(
+                f"{path}: attempt {n} does not match its checksum"
+                f"{'' if expected_id is None else f' for mission {expected_id!r}'}: the record is damaged "
+                f"(or foreign) from attempt {n} on"
+            )
+        good.append((n, a))
+        largest = max(largest, a.size)
+    # A crash cuts inside the attempt being written; more unread bytes than two attempts' worth
+    # (or any unread bytes in a finished file) mean a damaged record header, not a crash.
+    after = good[-1][0] if good else 0
+    if raw.truncated and (raw.finished or raw.unread_bytes > 2 * max(largest, 64 * 1024)):
+        raise RecordError(
+            f"{path}: the record cannot be read past attempt {after} ({raw.unread_bytes} bytes unread"
+            f"{' in a finished file' if raw.finished else ''}): damaged from attempt {after + 1} on"
+        )
+    return good
+
+
+def read_record(path: str | os.PathLike, mission_id: str | None = None) -> RecordedMission:
+    """Read and verify a mission record (see the module's Integrity); outcomes in attempt order.
+
+    ``mission_id``: the mission the caller resumes; the record must be that mission's.
+    RecordError names the first attempt that is damaged, foreign or cannot be read.
+    """
     path = Path(path)
     if not path.is_file():
         raise RecordError(f"no mission record at {path}")
-    messages, metadata, truncated = _raw_records(path)
-    out = RecordedMission(metadata=metadata, truncated=truncated)
+    raw = _raw_records(path)
+    header = {k: v for k, v in raw.metadata.items() if k != "sha256"}
+    out = RecordedMission(metadata=header, truncated=raw.truncated)
     outcome_codec, patch_codec = codec(ScoopOutcome), codec(Float32MultiArray)
-    for topic, rec in messages:
-        if topic == OUTCOME_TOPIC:
-            out.outcomes.append(outcome_codec.decode(rec.data))
-        elif topic == SUPPORT_TOPIC:
-            out.patches[int(rec.sequence)] = patch_from_message(patch_codec.decode(rec.data))
-    out.outcomes.sort(key=lambda o: o.attempt)
+    for n, a in _verified(raw, path, mission_id):
+        try:
+            outcome = outcome_codec.decode(a.messages[OUTCOME_TOPIC].data)
+            if SUPPORT_TOPIC in a.messages:
+                out.patches[n] = patch_from_message(patch_codec.decode(a.messages[SUPPORT_TOPIC].data))
+        except (ValueError, TypeError, IndexError, AssertionError, RecordError) as exc:
+            raise RecordError(
+                f"{path}: attempt {n} cannot be decoded ({exc}): the record is damaged"
+            ) from exc
+        expected = mission_id if mission_id is not None else raw.metadata.get("mission_id")
+        if int(outcome.attempt) != n or (expected is not None and outcome.mission_id != expected):
+            raise RecordError(
+                f"{path}: attempt {n} holds the outcome of mission {outcome.mission_id!r} attempt "
+                f"{outcome.attempt}: a foreign or damaged record"
+            )
+        out.outcomes.append(outcome)
     return out
 
 
@@ -250,11 +410,15 @@ class MissionRecordWriter:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            previous: list[tuple[str, Message]] = []
+            previous: list[tuple[int, _Attempt]] = []
             old_meta: dict[str, str] = {}
+            meta = dict(metadata or {})
             if self.path.exists():
-                previous, old_meta, _ = _raw_records(self.path)
-            meta = {**old_meta, **(metadata or {})}
+                raw = _raw_records(self.path)
+                old_meta = raw.metadata
+                previous = _verified(raw, self.path, meta.get("mission_id"))
+            meta = {**old_meta, **meta}
+            self.mission_id = meta.get("mission_id", "")
             tmp = self.path.with_suffix(".mcap.tmp")
             self._file = open(tmp, "wb")
             self._writer = McapWriter(
@@ -267,12 +431,16 @@ class MissionRecordWriter:
                 schema_id = self._writer.register_schema(c.schema_name, "ros2msg", c.schema_text.encode())
                 self._channels[topic] = self._writer.register_channel(topic, "cdr", schema_id)
             if meta:
-                self._writer.add_metadata(METADATA_NAME, {k: str(v) for k, v in meta.items()})
-            for topic, rec in previous:
-                if topic in self._channels:
-                    self._writer.add_message(
-                        self._channels[topic], rec.log_time, rec.data, rec.publish_time, rec.sequence
-                    )
+                header = {k: str(v) for k, v in meta.items() if k != "sha256"}
+                self._writer.add_metadata(METADATA_NAME, {**header, "sha256": header_checksum(header)})
+            for n, attempt in previous:  # verified attempts only, each with its checksum
+                for topic in (SUPPORT_TOPIC, OUTCOME_TOPIC):
+                    rec = attempt.messages.get(topic)
+                    if rec is not None:
+                        self._writer.add_message(
+                            self._channels[topic], rec.log_time, rec.data, rec.publish_time, rec.sequence
+                        )
+                self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(n), "sha256": attempt.checksum})
             self._sync()
             os.replace(tmp, self.path)
         except OSError as exc:
@@ -290,12 +458,19 @@ class MissionRecordWriter:
         stamp = int(outcome.header.stamp.sec) * 1_000_000_000 + int(outcome.header.stamp.nanosec)
         stamp = stamp or time.time_ns()
         seq = int(outcome.attempt)
+        if self.mission_id and outcome.mission_id != self.mission_id:
+            raise RecordError(
+                f"outcome of mission {outcome.mission_id!r} cannot go into the record of {self.mission_id!r}"
+            )
         try:
+            patch_data = b""
             if patch is not None:
-                data = codec(Float32MultiArray).encode(patch_to_message(patch))
-                self._writer.add_message(self._channels[SUPPORT_TOPIC], stamp, data, stamp, seq)
+                patch_data = codec(Float32MultiArray).encode(patch_to_message(patch))
+                self._writer.add_message(self._channels[SUPPORT_TOPIC], stamp, patch_data, stamp, seq)
             data = codec(ScoopOutcome).encode(outcome)
             self._writer.add_message(self._channels[OUTCOME_TOPIC], stamp, data, stamp, seq)
+            checksum = attempt_checksum(self.mission_id, seq, patch_data, data)
+            self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(seq), "sha256": checksum})
             self._sync()
         except OSError as exc:
             raise RecordError(f"cannot append to the mission record {self.path}: {exc}") from exc

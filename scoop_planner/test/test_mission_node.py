@@ -196,6 +196,21 @@ def test_mission_result_topic_and_record_agree_and_bad_goals_are_answered(graph,
     assert [o.volume for o in got] == [o.volume for o in rec.outcomes] == [o.volume for o in res.outcomes]
     assert sorted(rec.patches) == [1, 2, 3] and rec.patches[1].shape == (4, 2, 2)
     assert {fb.stage for fb in feedback} >= {"observing", "scoring", "planning", "executing", "measuring"}
+    # The record copied under another mission id is foreign; a damaged one names its attempt.
+    records = tmp_path / "records"
+    (records / "m-copy.mcap").write_bytes((records / "m-ok.mcap").read_bytes())
+    bad = get_result(send_goal(client, goal("m-copy")), timeout=30).result
+    assert bad.error_code == CollectSample.Result.RECORD_FAILED and "not 'm-copy'" in bad.error_msg, (
+        bad.error_msg
+    )
+    data = bytearray((records / "m-ok.mcap").read_bytes())
+    at = data.index(np.float64(2e-5).tobytes())  # attempt 2's measured volume
+    data[at : at + 8] = np.float64(1.8e34).tobytes()
+    (records / "m-ok.mcap").write_bytes(bytes(data))
+    bad = get_result(send_goal(client, goal("m-ok")), timeout=30).result
+    assert bad.error_code == CollectSample.Result.RECORD_FAILED and "attempt 2" in bad.error_msg, (
+        bad.error_msg
+    )
 
     # Greedy is non-adaptive: no support set reaches the scorer.
     fake.volumes, fake.executed, fake.support_sizes = [1e-5], 0, []

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -49,8 +51,8 @@ def test_round_trip_outcomes_patches_and_metadata(tmp_path):
 def test_each_append_is_on_disk_before_close_and_a_cut_file_still_reads(tmp_path):
     path = record_path(tmp_path, "crash")
     w = MissionRecordWriter(path, {"mission_id": "crash"})
-    w.append(outcome(1, 1e-5), patch(1))
-    w.append(outcome(2, 2e-5), patch(2))
+    w.append(outcome(1, 1e-5, "crash"), patch(1))
+    w.append(outcome(2, 2e-5, "crash"), patch(2))
     # Without close (a crash): a second reader sees both attempts now.
     assert [o.attempt for o in read_record(path).outcomes] == [1, 2]
     # Cut the file in the middle of the last record, as a crash during a write would.
@@ -65,9 +67,9 @@ def test_each_append_is_on_disk_before_close_and_a_cut_file_still_reads(tmp_path
 def test_reopening_keeps_everything_and_appends(tmp_path):
     path = record_path(tmp_path, "m2")
     w = MissionRecordWriter(path, {"mission_id": "m2"})
-    w.append(outcome(1, 1e-5), patch(1))  # then "crash": never closed
+    w.append(outcome(1, 1e-5, "m2"), patch(1))  # then "crash": never closed
     w2 = MissionRecordWriter(path, {"resumed": "1"})
-    w2.append(outcome(2, 2e-5), patch(2))
+    w2.append(outcome(2, 2e-5, "m2"), patch(2))
     w2.close()
     rec = read_record(path)
     assert [o.attempt for o in rec.outcomes] == [1, 2]
@@ -106,3 +108,99 @@ def test_bad_ids_and_missing_files(tmp_path):
     junk.write_bytes(b"this is not an mcap file at all")
     with pytest.raises(RecordError, match="not a readable"):
         read_record(junk)
+
+
+def finished_record(tmp_path, mission_id="m5", attempts=4):
+    path = record_path(tmp_path, mission_id)
+    with MissionRecordWriter(path, {"mission_id": mission_id, "threshold_volume": "0.0001"}) as w:
+        for n in range(1, attempts + 1):
+            w.append(outcome(n, n * 1e-5, mission_id), patch(n))
+    return path
+
+
+def test_random_bytes_anywhere_in_a_record_are_refused_naming_the_attempt(tmp_path):
+    path = finished_record(tmp_path)
+    clean = read_record(path, "m5")
+    data = path.read_bytes()
+    rng = np.random.default_rng(0)
+    damaged = tmp_path / "damaged.mcap"
+    refused = 0
+    for offset in range(8, len(data) - 64, max(1, (len(data) - 72) // 60)):
+        bad = bytearray(data)
+        bad[offset : offset + 64] = rng.bytes(64)
+        damaged.write_bytes(bytes(bad))
+        try:
+            rec = read_record(damaged, "m5")
+        except RecordError as err:
+            refused += 1
+            assert re.search(r"attempt \d+|not a readable", str(err)), str(err)
+            continue
+        # Only bytes no decision depends on (e.g. a message's log time) may pass, unchanged data out.
+        assert rec.outcomes == clean.outcomes and rec.metadata == clean.metadata
+        for n, p in clean.patches.items():
+            np.testing.assert_array_equal(rec.patches[n], p)
+    assert refused >= 15  # most of the file is message definitions, which no reading depends on
+
+
+def test_a_changed_outcome_value_names_its_attempt(tmp_path):
+    path = finished_record(tmp_path)
+    data = bytearray(path.read_bytes())
+    # attempt 3's measured volume: the float64 3e-5 in its outcome message
+    at = data.index(np.float64(3 * 1e-5).tobytes())
+    data[at : at + 8] = np.float64(1.8e34).tobytes()
+    path.write_bytes(bytes(data))
+    with pytest.raises(RecordError, match="attempt 3 does not match its checksum"):
+        read_record(path, "m5")
+
+
+def test_a_foreign_record_is_refused(tmp_path):
+    path = finished_record(tmp_path, "m6")
+    foreign = record_path(tmp_path, "other")
+    foreign.write_bytes(path.read_bytes())
+    with pytest.raises(RecordError, match="record of mission 'm6', not 'other'"):
+        read_record(foreign, "other")
+    with pytest.raises(RecordError, match="foreign"):
+        MissionRecordWriter(foreign, {"mission_id": "other"})
+
+
+def test_a_tiny_file_says_why(tmp_path):
+    path = finished_record(tmp_path)
+    tiny = tmp_path / "tiny.mcap"
+    tiny.write_bytes(path.read_bytes()[:30])
+    with pytest.raises(RecordError, match=r"\(30 bytes\) is not a readable MCAP mission record: \w+"):
+        read_record(tiny)
+
+
+def test_standard_readers_open_finished_and_crashed_records(tmp_path):
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    path = finished_record(tmp_path)
+    with open(path, "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 8  # 4 patches + 4 outcomes
+    w = MissionRecordWriter(record_path(tmp_path, "m7"), {"mission_id": "m7"})
+    for n in (1, 2):
+        w.append(outcome(n, 1e-5, "m7"), patch(n))
+    crashed = tmp_path / "crashed.mcap"  # never closed, then cut inside attempt 2's bytes
+    crashed.write_bytes(record_path(tmp_path, "m7").read_bytes()[:-100])
+    messages = []
+    with open(crashed, "rb") as f:
+        try:
+            messages.extend(r for r in StreamReader(f).records if isinstance(r, Message))
+        except McapError:  # the cut: everything before it was read
+            pass
+    assert len(messages) >= 2  # the documented call reads what is there
+    assert [o.attempt for o in read_record(crashed, "m7").outcomes] == [1]
+
+
+def test_graph_parameters_in_the_header_bind_a_resume():
+    from scoop_planner.mission_record import parameter_changes, parameter_header
+
+    header = parameter_header({"grid.x_count": 20, "timeouts.score": 60.0, "models.greedy": ""})
+    assert parameter_changes(header, {"grid.x_count": 20, "timeouts.score": 5.0, "models.greedy": ""}) == []
+    assert parameter_changes(header, {"grid.x_count": 10, "timeouts.score": 60.0, "models.greedy": "m"}) == [
+        "grid.x_count: 20 -> 10",
+        "models.greedy: '' -> 'm'",
+    ]
