@@ -7,6 +7,10 @@
   the shared-memory transport and ignores this profile; a node killed by a signal then
   leaves its segments in /dev/shm. With the range left at SUBNET and this profile the
   effect is the same (only this machine takes part) and nothing is left behind.
+
+  Liveness: a participant's lease is 3 s, announced every second (Fast DDS's defaults are
+  20 s and 3 s), so a node that dies without saying goodbye (kill -9, a crash) drops out
+  of every other node's graph within about 3 s and its clients see its servers go.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -20,6 +24,12 @@
   </transport_descriptors>
   <participant profile_name="scoop_loopback_udp" is_default_profile="true">
     <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseDuration><sec>3</sec></leaseDuration>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
       <userTransports>
         <transport_id>loopback_udp</transport_id>
       </userTransports>

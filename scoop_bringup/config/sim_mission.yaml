@@ -2,6 +2,9 @@
 # the RealSense and the compliance controller; everything above it is what the lander runs.
 # Start it with `scoop_launch sim_mission` (or tools/mission.sh, which also runs a mission).
 # Every node gets the cell geometry (cell.yaml); node-specific settings follow it.
+# The mission node, the scorer and the arm driver respawn when they die (a crash, kill -9):
+# scoop_mission then sends its goal again and the mission resumes from its record. Required
+# nodes stop the graph only when they stay down (no respawn, or max_restarts spent).
 nodes:
   - package: scoop_sim
     executable: sim_node
@@ -36,6 +39,9 @@ nodes:
       - package://scoop_bringup/config/cell.yaml
       - {num_threads: 2}          # model_path empty = scoop_model's committed default model
     required: false               # without a model, vol-max missions still run; the others fail with SCORING_FAILED
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
   - package: scoop_planner
     executable: trajectory_node
     name: scoop_trajectory
@@ -49,6 +55,9 @@ nodes:
       - package://scoop_bringup/config/cell.yaml
       - {state_timeout: 2.0}      # the simulator shares 2 CPU cores with the graph: allow slow state updates
     required: true
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
   - package: scoop_planner
     executable: mission_node
     name: scoop_mission
@@ -56,3 +65,6 @@ nodes:
       - package://scoop_bringup/config/cell.yaml
       - package://scoop_planner/config/mission.yaml
     required: true
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5

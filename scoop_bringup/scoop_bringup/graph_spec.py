@@ -14,7 +14,16 @@ A graph file is YAML::
         remappings: {/in: /out}     # optional
         arguments: []               # optional: extra command-line arguments
         required: false             # optional: the whole graph stops when this node exits
+                                    # (for good: after its respawns, if any)
+        respawn: false              # optional: start the node again when it exits
+        respawn_delay: 1.0          # optional: s to wait before each restart
+        max_restarts: 5             # optional: restarts before it stays down (0..1000)
         env: {KEY: value}           # optional: extra environment variables
+
+Everything is checked when the file is read, before any node starts, with the file's name
+in the message: keys, types (``required``/``respawn`` are YAML booleans, not strings), node
+names and namespaces (ROS name rules), parameter names and values (types a ROS parameter can
+hold: bool, int, float, string, or a list of one of them), parameter files (readable YAML).
 
 Both the `scoop_launch` supervisor and `launch/scoop.launch.py` read this format, so a
 graph behaves the same here and on a machine with a full ROS 2 install. Pure module:
@@ -23,8 +32,11 @@ no rclpy.
 
 from __future__ import annotations
 
+import math
 import os
 import pathlib
+import re
+import shlex
 import tempfile
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,8 +54,14 @@ _NODE_KEYS = {
     "remappings",
     "arguments",
     "required",
+    "respawn",
+    "respawn_delay",
+    "max_restarts",
     "env",
 }
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a ROS node name / namespace token
+_PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*([./][A-Za-z_][A-Za-z0-9_]*)*$")
+MAX_RESTARTS_LIMIT = 1000
 
 
 @dataclass
@@ -59,6 +77,9 @@ class NodeSpec:
     remappings: dict[str, str] = field(default_factory=dict)
     arguments: list[str] = field(default_factory=list)
     required: bool = False
+    respawn: bool = False
+    respawn_delay: float = 1.0  # s
+    max_restarts: int = 5
     env: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -85,7 +106,51 @@ def resolve_path(ref: str, base_dir: pathlib.Path) -> pathlib.Path:
             path = base_dir / path
     if not path.is_file():
         raise BringupError(f"parameter file '{ref}' not found (looked at {path})")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise BringupError(f"parameter file '{path}' is not readable YAML: {_one_line(exc)}") from exc
+    if not isinstance(doc, dict):
+        raise BringupError(f"parameter file '{path}' must be a mapping of node names to ros__parameters")
     return path
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _parameter_error(name: Any, value: Any) -> str:
+    """Why ``name: value`` cannot be a ROS parameter, or "" when it can."""
+    if not isinstance(name, str) or not _PARAM_NAME.match(name):
+        return f"parameter name {name!r} is not a ROS parameter name (letters, digits, '_', '.' between)"
+    scalar = (bool, int, float, str)
+    if isinstance(value, float) and not math.isfinite(value):
+        return ""  # .nan and .inf are valid YAML floats, and ROS parameters may hold them
+    if isinstance(value, scalar):
+        return ""
+    if isinstance(value, list) and value:
+        kinds = {bool if isinstance(v, bool) else type(v) for v in value}
+        if kinds <= set(scalar) and (len(kinds) == 1 or kinds == {int, float}):
+            return ""
+        return f"parameter {name}: a list must hold values of one type (bool, int, float or string)"
+    what = "an empty list (its type is unknown)" if value == [] else type(value).__name__
+    return f"parameter {name}: {what} is not a ROS parameter value (bool, int, float, string or a list)"
+
+
+def _flag(entry: dict, key: str, where: str) -> bool:
+    value = entry.get(key, False)
+    if not isinstance(value, bool):
+        raise BringupError(f"{where}.{key} must be true or false, not {value!r}")
+    return value
+
+
+def _number(entry: dict, key: str, where: str, default: float, lo: float, hi: float, whole: bool) -> float:
+    value = entry.get(key, default)
+    ok = isinstance(value, int) if whole else isinstance(value, (int, float))
+    if isinstance(value, bool) or not ok or not (lo <= value <= hi):
+        kind = "a whole number" if whole else "a number of seconds"
+        raise BringupError(f"{where}.{key} must be {kind} in [{lo:g}, {hi:g}], not {value!r}")
+    return value
 
 
 def parse_node(entry: Any, base_dir: pathlib.Path, index: int) -> NodeSpec:
@@ -102,6 +167,16 @@ def parse_node(entry: Any, base_dir: pathlib.Path, index: int) -> NodeSpec:
     spec = NodeSpec(package=entry["package"], executable=entry["executable"])
     spec.name = str(entry.get("name", "") or "")
     spec.namespace = str(entry.get("namespace", "") or "")
+    if spec.name and not _NAME.match(spec.name):
+        raise BringupError(
+            f"{where}.name {spec.name!r} is not a ROS node name: letters, digits and '_', not starting with a digit"
+        )
+    tokens = [t for t in spec.namespace.strip("/").split("/") if spec.namespace.strip("/")]
+    if any(not _NAME.match(t) for t in tokens) or "//" in spec.namespace:
+        raise BringupError(
+            f"{where}.namespace {spec.namespace!r} is not a ROS namespace: '/'-separated names of "
+            "letters, digits and '_', none starting with a digit"
+        )
     params = entry.get("parameters", []) or []
     if isinstance(params, (str, dict)):
         params = [params]
@@ -109,6 +184,10 @@ def parse_node(entry: Any, base_dir: pathlib.Path, index: int) -> NodeSpec:
         if isinstance(p, str):
             spec.parameter_files.append(str(resolve_path(p, base_dir)))
         elif isinstance(p, dict):
+            for name, value in p.items():
+                error = _parameter_error(name, value)
+                if error:
+                    raise BringupError(f"{where}.parameters: {error}")
             spec.parameters.update(p)
         else:
             raise BringupError(
@@ -122,7 +201,10 @@ def parse_node(entry: Any, base_dir: pathlib.Path, index: int) -> NodeSpec:
     if not isinstance(args, list):
         raise BringupError(f"{where}.arguments must be a list of strings")
     spec.arguments = [str(a) for a in args]
-    spec.required = bool(entry.get("required", False))
+    spec.required = _flag(entry, "required", where)
+    spec.respawn = _flag(entry, "respawn", where)
+    spec.respawn_delay = float(_number(entry, "respawn_delay", where, 1.0, 0.0, 3600.0, whole=False))
+    spec.max_restarts = int(_number(entry, "max_restarts", where, 5, 0, MAX_RESTARTS_LIMIT, whole=True))
     env = entry.get("env", {}) or {}
     if not isinstance(env, dict):
         raise BringupError(f"{where}.env must be a mapping")
@@ -142,12 +224,17 @@ def load_graph(
             raise BringupError(f"graph file '{path}' not found")
         try:
             doc = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise BringupError(f"graph file '{path}' is not valid YAML: {exc}") from exc
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise BringupError(f"graph file '{path}' is not valid YAML: {_one_line(exc)}") from exc
         if not isinstance(doc, dict) or not isinstance(doc.get("nodes"), list):
             raise BringupError(f"graph file '{path}' must be a mapping with a 'nodes' list")
         entries, base = doc["nodes"], path.parent
-    specs = [parse_node(e, base, i) for i, e in enumerate(entries)]
+    try:
+        specs = [parse_node(e, base, i) for i, e in enumerate(entries)]
+    except BringupError as exc:
+        if isinstance(source, list):
+            raise
+        raise BringupError(f"graph file '{source}': {exc}") from exc
     labels = [s.namespace.rstrip("/") + "/" + s.label for s in specs]
     dupes = {x for x in labels if labels.count(x) > 1}
     if dupes:
@@ -208,3 +295,17 @@ def command_line(spec: NodeSpec, inline_file: str | None = None) -> list[str]:
         *spec.arguments,
         *ros_arguments(spec, inline_file),
     ]
+
+
+def shell_command(spec: NodeSpec) -> str:
+    """A shell line that starts the node exactly as the graph does, inline parameters included.
+
+    Inline parameters become ``-p name:=value`` (YAML values) after the parameter files, so
+    they override them as the graph's inline file does.
+    """
+    argv = command_line(spec)
+    for name, value in spec.parameters.items():
+        text = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+        text = text.removesuffix("\n...").removesuffix("...").strip()
+        argv += ["-p", f"{name}:={text}"]
+    return " ".join(shlex.quote(a) for a in argv)

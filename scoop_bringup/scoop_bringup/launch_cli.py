@@ -6,9 +6,16 @@ import argparse
 import os
 import sys
 
+from scoop_bringup.cli_args import int_in
 from scoop_bringup.errors import BringupError
 from scoop_bringup.graph_spec import load_graph
-from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, Supervisor, graph_environment, main_loop
+from scoop_bringup.supervisor import (
+    DEFAULT_DOMAIN_ID,
+    MAX_DOMAIN_ID,
+    Supervisor,
+    graph_environment,
+    main_loop,
+)
 
 
 def resolve_graph(ref: str) -> str:
@@ -34,21 +41,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("graph", help="graph YAML file, or the name of a graph in scoop_bringup/config")
     parser.add_argument(
         "--domain-id",
-        type=int,
-        default=int(os.environ.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID)),
-        help=f"ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
+        type=int_in(0, MAX_DOMAIN_ID),
+        default=None,
+        help=f"ROS_DOMAIN_ID of the graph, 0..{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
     )
     parser.add_argument("--list", action="store_true", help="print the command lines and exit")
     args = parser.parse_args(argv)
+    if args.domain_id is None:
+        try:
+            args.domain_id = int_in(0, MAX_DOMAIN_ID)(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
+        except argparse.ArgumentTypeError as exc:
+            parser.error(f"$ROS_DOMAIN_ID: {exc}")
     try:
         specs = load_graph(resolve_graph(args.graph))
         env = graph_environment(args.domain_id)
         supervisor = Supervisor(specs, env)
         if args.list:
-            from scoop_bringup.graph_spec import command_line
+            from scoop_bringup.graph_spec import shell_command
 
             for spec in specs:
-                print(" ".join(command_line(spec)))
+                print(shell_command(spec))
             return 0
     except (BringupError, ValueError) as exc:
         print(f"scoop_launch: {exc}", file=sys.stderr)

@@ -104,6 +104,11 @@ class Supervisor:
         self.log = log if log is not None else (lambda line: print(line, flush=True))
         self.workdir = workdir
         self.processes: dict[str, NodeProcess] = {}
+        self.restarts: dict[str, int] = {}  # label -> times respawned
+        self._respawn_at: dict[str, float] = {}  # label -> monotonic time of its next start
+        self._stopping = threading.Event()
+        self._lock = threading.RLock()  # start/poll/stop from the watch thread and the caller
+        self._watcher: threading.Thread | None = None
         self._tmpfiles: list[str] = []
 
     # -- starting ---------------------------------------------------------------------------------
@@ -114,6 +119,10 @@ class Supervisor:
 
     def start_node(self, spec: NodeSpec) -> NodeProcess:
         """Start (or restart) one node."""
+        with self._lock:
+            return self._start_node(spec)
+
+    def _start_node(self, spec: NodeSpec) -> NodeProcess:
         inline = inline_parameter_file(spec, self.workdir)
         if inline:
             self._tmpfiles.append(inline)
@@ -147,8 +156,12 @@ class Supervisor:
     # -- watching ---------------------------------------------------------------------------------
     def poll(self) -> list[NodeProcess]:
         """Report nodes that exited since the last call; returns them."""
+        with self._lock:
+            return self._poll()
+
+    def _poll(self) -> list[NodeProcess]:
         exited = []
-        for proc in self.processes.values():
+        for proc in list(self.processes.values()):
             if not proc.reported and proc.popen.poll() is not None:
                 proc.reported = True
                 if proc.reader is not None:
@@ -165,18 +178,64 @@ class Supervisor:
         Returns the process exit status to use: 0 normally, 1 if a node failed.
         """
         failed = False
-        while stop_event is None or not stop_event.is_set():
+        while (stop_event is None or not stop_event.is_set()) and not self._stopping.is_set():
             for proc in self.poll():
                 if proc.popen.returncode not in (0, -signal.SIGINT):
                     failed = True
+                if self._schedule_respawn(proc):
+                    continue
                 if proc.spec.required:
                     self.log(f"[launch] required node {proc.label} exited: stopping the graph")
                     return 1
-            if all(not p.alive() for p in self.processes.values()):
+            self._respawn_due()
+            if not self._respawn_at and all(not p.alive() for p in self.processes.values()):
                 self.log("[launch] every node has exited")
                 return 1 if failed else 0
             time.sleep(period)
         return 1 if failed else 0
+
+    def _schedule_respawn(self, proc: NodeProcess) -> bool:
+        """Schedule a respawning node's restart; False when it stays down (no respawn, or spent)."""
+        spec, label = proc.spec, proc.label
+        done = self.restarts.get(label, 0)
+        if not spec.respawn or self._stopping.is_set():
+            return False
+        if done >= spec.max_restarts:
+            self.log(
+                f"[launch] {label} exited after {done} restarts (max_restarts {spec.max_restarts}): it stays down"
+            )
+            return False
+        self._respawn_at[label] = time.monotonic() + spec.respawn_delay
+        self.log(
+            f"[launch] respawning {label} in {spec.respawn_delay:g} s (restart {done + 1} of {spec.max_restarts})"
+        )
+        return True
+
+    def _respawn_due(self) -> None:
+        now = time.monotonic()
+        for label, at in list(self._respawn_at.items()):
+            if at <= now:
+                with self._lock:
+                    if self._stopping.is_set():
+                        return
+                    del self._respawn_at[label]
+                    self.restarts[label] = self.restarts.get(label, 0) + 1
+                    self._start_node(self.processes[label].spec)
+
+    def watch(self, on_exit: Callable[[int], None] | None = None) -> None:
+        """Run :meth:`spin` (reports, respawns, required nodes) on a thread until :meth:`stop`.
+
+        ``on_exit(status)`` is called if the graph ends by itself (a required node exited for
+        good, or every node exited).
+        """
+
+        def run() -> None:
+            status = self.spin()
+            if on_exit is not None and not self._stopping.is_set():
+                on_exit(status)
+
+        self._watcher = threading.Thread(target=run, name="graph-watch", daemon=True)
+        self._watcher.start()
 
     # -- stopping ---------------------------------------------------------------------------------
     def signal_node(self, label: str, sig: int) -> None:
@@ -188,10 +247,10 @@ class Supervisor:
             except ProcessLookupError:
                 pass
 
-    def stop_node(self, label: str, timeout: float = 10.0) -> int | None:
-        """Stop one node (SIGINT, then SIGTERM, then SIGKILL) and return its exit code."""
+    def stop_node(self, label: str, timeout: float = 10.0, escalate: float = 3.0) -> int | None:
+        """Stop one node (SIGINT, then SIGTERM, then SIGKILL ``escalate`` s apart); its exit code."""
         proc = self.processes[label]
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, escalate), (signal.SIGKILL, escalate)):
             if not proc.alive():
                 break
             self.signal_node(label, sig)
@@ -202,8 +261,13 @@ class Supervisor:
         self.poll()
         return proc.popen.returncode
 
-    def stop(self, timeout: float = 10.0) -> None:
-        """Stop every node: SIGINT to all at once, then escalate for those still running."""
+    def stop(self, timeout: float = 10.0, escalate: float = 3.0) -> None:
+        """Stop every node: SIGINT to all at once, ``timeout`` s, then SIGTERM and SIGKILL."""
+        self._stopping.set()  # no respawn from here on
+        with self._lock:
+            self._respawn_at.clear()
+        if self._watcher is not None and self._watcher is not threading.current_thread():
+            self._watcher.join(timeout=2.0)
         for label in self.processes:
             self.signal_node(label, signal.SIGINT)
         deadline = time.monotonic() + timeout
@@ -214,7 +278,7 @@ class Supervisor:
             except subprocess.TimeoutExpired:
                 pass
         for label in self.processes:
-            self.stop_node(label, timeout=0.1)
+            self.stop_node(label, timeout=0.1, escalate=escalate)
         for path in self._tmpfiles:
             try:
                 os.unlink(path)

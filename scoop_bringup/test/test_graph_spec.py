@@ -101,3 +101,62 @@ def test_launch_file_compiles():
     import py_compile
 
     py_compile.compile(str(CONFIG.parent / "launch" / "scoop.launch.py"), doraise=True)
+
+
+ECHO = {"package": "scoop_bringup", "executable": "echo_node"}
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ({"required": "no"}, "required must be true or false, not 'no'"),
+        ({"respawn": "yes"}, "respawn must be true or false"),
+        ({"name": "1node"}, "is not a ROS node name"),
+        ({"name": "my-node"}, "is not a ROS node name"),
+        ({"namespace": "/ro bot"}, "is not a ROS namespace"),
+        ({"parameters": [{"a": {"b": 1}}]}, "dict is not a ROS parameter value"),
+        ({"parameters": [{"a": None}]}, "NoneType is not a ROS parameter value"),
+        ({"parameters": [{"a": [1, "x"]}]}, "one type"),
+        ({"parameters": [{"a b": 1}]}, "not a ROS parameter name"),
+        ({"max_restarts": -1}, "max_restarts must be a whole number in [0, 1000]"),
+        ({"respawn_delay": "soon"}, "respawn_delay must be a number of seconds"),
+    ],
+)
+def test_bad_node_entries_are_refused_naming_the_file(tmp_path, extra, message):
+    path = write(tmp_path, {"nodes": [{**ECHO, **extra}]})
+    with pytest.raises(BringupError) as info:
+        load_graph(path)
+    assert message in str(info.value) and str(path) in str(info.value), str(info.value)
+
+
+def test_binary_files_are_refused_with_their_name(tmp_path):
+    binary = tmp_path / "graph.yaml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(BringupError, match=f"graph file '{binary}' is not valid YAML"):
+        load_graph(binary)
+    params = tmp_path / "p.yaml"
+    params.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(BringupError, match=f"parameter file '{params}' is not readable YAML"):
+        load_graph(write(tmp_path, {"nodes": [{**ECHO, "parameters": ["p.yaml"]}]}))
+
+
+def test_respawn_settings_parse():
+    (spec,) = load_graph(
+        [{**ECHO, "respawn": True, "respawn_delay": 0.5, "max_restarts": 3, "required": False}]
+    )
+    assert (spec.respawn, spec.respawn_delay, spec.max_restarts, spec.required) == (True, 0.5, 3, False)
+    (spec,) = load_graph([ECHO])
+    assert (spec.respawn, spec.max_restarts) == (False, 5)
+
+
+def test_list_prints_inline_parameters(capsys):
+    import shlex
+
+    from scoop_bringup.launch_cli import main
+
+    assert main(["sim_mission", "--list", "--domain-id", "7"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    scorer = next(shlex.split(line) for line in lines if "scoring_node" in line)
+    assert scorer[-2:] == ["-p", "num_threads:=2"]
+    volume = next(line for line in lines if "volume_node" in line)
+    assert "-p opening.x_min:=-0.11" in volume

@@ -124,3 +124,43 @@ def test_scoop_launch_rejects_an_unknown_graph():
     )
     assert proc.returncode == 2
     assert "no_such_graph" in proc.stderr and "echo" in proc.stderr
+
+
+def test_a_respawning_node_is_restarted_until_max_restarts(tmp_path, ros_domain_id):
+    lines: list[str] = []
+    specs = load_graph(
+        [
+            {
+                "package": "scoop_bringup",
+                "executable": "echo_node",
+                "name": "phoenix",
+                "respawn": True,
+                "respawn_delay": 0.2,
+                "max_restarts": 2,
+                "required": True,
+            }
+        ]
+    )
+    sup = Supervisor(specs, graph_environment(ros_domain_id), log=lines.append, workdir=str(tmp_path))
+    ended: list[int] = []
+    sup.start()
+    sup.watch(on_exit=ended.append)
+    try:
+        pids = [sup.processes["phoenix"].pid]
+        for _ in range(2):
+            sup.signal_node("phoenix", signal.SIGKILL)
+            deadline = time.monotonic() + 20
+            while sup.processes["phoenix"].pid == pids[-1] or not sup.processes["phoenix"].alive():
+                assert time.monotonic() < deadline, lines
+                time.sleep(0.05)
+            pids.append(sup.processes["phoenix"].pid)
+        assert len(set(pids)) == 3 and sup.restarts["phoenix"] == 2
+        sup.signal_node("phoenix", signal.SIGKILL)  # the third exit: restarts spent, required -> graph ends
+        deadline = time.monotonic() + 20
+        while not ended:
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
+        assert ended == [1] and any("stays down" in line for line in lines)
+    finally:
+        sup.stop()
+    assert not sup.processes["phoenix"].alive()

@@ -29,6 +29,10 @@ from scoop_bringup.cli_args import finite_or_none
 from scoop_planner.mission import MissionCode
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
+CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's result ...
+STOP_GRAPH_S = 3.0  # ... then this long for the graph's nodes to end on SIGINT (then SIGTERM/SIGKILL)
+SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node died
+RESPAWN_WAIT_S = 60.0  # wait this long for a respawned mission node to serve again
 
 
 def default_model_exists() -> bool:
@@ -217,33 +221,91 @@ def main(argv: list[str] | None = None) -> int:
             if spec.executable == "mission_node":
                 spec.parameters["record_dir"] = str(out / "records")
         logfile = open(out / "graph.log", "w")
-        supervisor = Supervisor(specs, graph_environment(domain), log=lambda line: logfile.write(line + "\n"))
+        supervisor = Supervisor(
+            specs, graph_environment(domain), log=lambda line: (logfile.write(line + "\n"), logfile.flush())
+        )
         supervisor.start()
+        supervisor.watch()  # reports exits, respawns the nodes the graph file says to
         print(
             f"[mission] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={domain}; log {out / 'graph.log'}"
         )
     for k, v in graph_environment(domain).items():  # the domain and discovery of the graph's nodes
         if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
             os.environ[k] = v
+    if not args.mission_id:  # named here, so the mission can be resumed if its node dies
+        from scoop_planner.mission_record import new_mission_id
+
+        args.mission_id = new_mission_id()
     try:
-        return _run(args, out, domain)
+        return _run(args, out, domain, supervisor)
     finally:
         if supervisor is not None:
-            supervisor.stop()
-            print("[mission] graph stopped")
+            t0 = time.monotonic()
+            supervisor.stop(timeout=STOP_GRAPH_S, escalate=1.0)
+            print(f"[mission] graph stopped ({time.monotonic() - t0:.1f} s)", flush=True)
 
 
-def _run(args: argparse.Namespace, out: Path, domain: int) -> int:
+class MissionWatch:
+    """Whether the mission node that took the goal is still there.
+
+    With a graph this command started, its supervisor knows at once (the process exited or
+    was respawned: another pid); with ``--no-graph``, the action server stays unseen for
+    ``SERVER_GONE_S`` (discovery drops a dead node within the graph profile's 3 s lease).
+    """
+
+    def __init__(self, client, supervisor=None) -> None:
+        self.client = client
+        self.supervisor = supervisor
+        self.label = ""
+        if supervisor is not None:
+            self.label = next(
+                (p.label for p in supervisor.processes.values() if p.spec.executable == "mission_node"), ""
+            )
+        self.pid = self._pid()
+        self._unseen_since: float | None = None
+
+    def _pid(self) -> int | None:
+        if not self.label:
+            return None
+        proc = self.supervisor.processes[self.label]
+        return proc.pid if proc.alive() else None
+
+    def rearm(self) -> None:
+        self.pid, self._unseen_since = self._pid(), None
+
+    def died(self) -> bool:
+        if self.label:
+            return self._pid() != self.pid
+        if self.client.server_is_ready():
+            self._unseen_since = None
+            return False
+        now = time.monotonic()
+        self._unseen_since = self._unseen_since or now
+        return now - self._unseen_since >= SERVER_GONE_S
+
+
+def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> int:
+    import signal
+
     import rclpy
     from rclpy.action import ActionClient
     from rclpy.executors import MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from scoop_msgs.action import CollectSample
     from scoop_msgs.msg import ScoopOutcome
     from scoop_msgs.srv import CaptureObservation, ResetTerrain
     from scoop_planner.conversions import observation_arrays
 
-    rclpy.init()
+    interrupted = threading.Event()  # Ctrl-C / SIGTERM: cancel the mission, wait for it, stop the graph
+
+    def on_signal(signum, _frame) -> None:
+        if not interrupted.is_set():
+            print(f"\n[mission] {signal.Signals(signum).name}: cancelling the mission", flush=True)
+        interrupted.set()
+
+    old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # ours: rclpy's would kill the spin thread
     node = rclpy.create_node("scoop_mission_cli")
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)
@@ -260,8 +322,12 @@ def _run(args: argparse.Namespace, out: Path, domain: int) -> int:
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise RuntimeError(f"{name} gave no answer within {timeout} s")
+        end = time.monotonic() + timeout
+        while not done.wait(0.1):
+            if interrupted.is_set():
+                raise RuntimeError(f"interrupted while waiting for {name}")
+            if time.monotonic() > end:
+                raise RuntimeError(f"{name} gave no answer within {timeout} s")
         return future.result()
 
     try:
@@ -312,20 +378,33 @@ def _run(args: argparse.Namespace, out: Path, domain: int) -> int:
             f"[mission] goal: B = {args.threshold * 1e6:.1f} cm^3 within {args.budget} attempts, policy {args.policy}"
         )
         t_goal = time.monotonic()
-        sent = client.send_goal_async(goal)
-        deadline = time.monotonic() + 60.0
-        while not sent.done() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if not sent.done() or not sent.result().accepted:
+        watch = MissionWatch(client, supervisor)
+        handle = _send_goal(client, goal, interrupted)
+        if handle is None:
             print("[mission] the goal was not accepted")
             return 1
-        result_future = sent.result().get_result_async()
+        result_future = handle.get_result_async()
         deadline = time.monotonic() + args.timeout
-        while not result_future.done() and time.monotonic() < deadline:
+        while not result_future.done():
             time.sleep(0.1)
-        if not result_future.done():
-            print(f"[mission] no result within {args.timeout} s")
-            return 1
+            if interrupted.is_set():
+                return _cancel(handle, result_future, args.mission_id, "Ctrl-C")
+            if time.monotonic() > deadline:
+                _cancel(handle, result_future, args.mission_id, f"no result within {args.timeout:g} s")
+                return 1
+            if watch.died():
+                print(
+                    f"[mission] the mission node died; mission {args.mission_id} resumes from its record "
+                    "when the node is back",
+                    flush=True,
+                )
+                handle = _resend(client, goal, watch, interrupted)
+                if handle is None:
+                    print(
+                        f"[mission] mission {args.mission_id}: the mission node did not come back", flush=True
+                    )
+                    return 1
+                result_future = handle.get_result_async()
         r = result_future.result().result
         wall = time.monotonic() - t_goal
         time.sleep(0.3)
@@ -365,13 +444,62 @@ def _run(args: argparse.Namespace, out: Path, domain: int) -> int:
         return 0 if r.success or r.error_code == MissionCode.BUDGET_EXHAUSTED else 1
     except (RuntimeError, KeyboardInterrupt) as err:
         print(f"[mission] stopped: {err}")
-        return 1
+        return 130 if interrupted.is_set() else 1
     finally:
         stop.set()
         spinner.join(timeout=5)
-        executor.shutdown()
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+
+
+def _send_goal(client, goal, interrupted: threading.Event, timeout: float = 60.0):
+    """Send the goal; the accepted goal handle, or None (refused, no answer, interrupted)."""
+    sent = client.send_goal_async(goal)
+    end = time.monotonic() + timeout
+    while not sent.done() and time.monotonic() < end and not interrupted.is_set():
+        time.sleep(0.05)
+    if not sent.done() or sent.result() is None or not sent.result().accepted:
+        return None
+    return sent.result()
+
+
+def _resend(client, goal, watch: MissionWatch, interrupted: threading.Event):
+    """After the mission node died: wait for its respawn, send the same goal (it resumes)."""
+    end = time.monotonic() + RESPAWN_WAIT_S
+    while time.monotonic() < end and not interrupted.is_set():
+        if (watch.label and watch.supervisor.processes[watch.label].alive()) or not watch.label:
+            if client.wait_for_server(timeout_sec=1.0):
+                watch.rearm()
+                handle = _send_goal(client, goal, interrupted, timeout=5.0)
+                if handle is not None:
+                    return handle
+        time.sleep(0.2)
+    return None
+
+
+def _cancel(handle, result_future, mission_id: str, why: str) -> int:
+    """Cancel the mission and wait (CANCEL_WAIT_S) for its result; exit status 130."""
+    t0 = time.monotonic()
+    handle.cancel_goal_async()
+    while not result_future.done() and time.monotonic() - t0 < CANCEL_WAIT_S:
+        time.sleep(0.05)
+    if result_future.done():
+        r = result_future.result().result
+        print(
+            f"[mission] {why}: mission {mission_id} ended {MissionCode(r.error_code).name} after "
+            f"{r.attempts} attempts ({time.monotonic() - t0:.1f} s); record {r.record_path}",
+            flush=True,
+        )
+    else:
+        print(
+            f"[mission] {why}: mission {mission_id} sent no result within {CANCEL_WAIT_S:g} s of the cancel; "
+            "its record holds every finished attempt",
+            flush=True,
+        )
+    return 130
 
 
 if __name__ == "__main__":

@@ -14,9 +14,7 @@ messages and wires the ROS ports (scoop_planner.mission_ports).
 
 from __future__ import annotations
 
-import secrets
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +36,7 @@ from scoop_planner.mission import Attempt, Mission, MissionCode, MissionResult, 
 from scoop_planner.mission_ports import PortConfig, RosPorts
 from scoop_planner.mission_record import (
     MissionRecordWriter,
+    new_mission_id,
     parameter_changes,
     parameter_header,
     read_record,
@@ -255,7 +254,7 @@ class MissionNode(Node):
     def _run_mission(self, goal_handle) -> CollectSample.Result:
         g = goal_handle.request
         log = self.get_logger()
-        mission_id = g.mission_id.strip() or time.strftime("mission-%Y%m%d-%H%M%S-") + secrets.token_hex(3)
+        mission_id = g.mission_id.strip() or new_mission_id()
         try:
             validate_mission_id(mission_id)
             policy = g.policy.strip() or str(self.get_parameter("default_policy").value)

@@ -82,6 +82,31 @@ class PortConfig:
     screen: bool = True  # screen actions with the local planner core before planning requests
 
 
+SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~3 s) is gone
+HEARTBEAT_S = 4.0  # an executing ExecuteScoop goal without feedback this long: the driver is gone
+
+
+class _ServerGone(Exception):
+    """The server of a pending call died (internal: turned into a StageError naming it)."""
+
+
+def _unseen(is_ready: Callable[[], bool], name: str) -> Callable[[], str]:
+    """A ``gone`` probe: why the server ``name`` is dead, once ``is_ready()`` is False for SERVER_GONE_S."""
+    since: list[float] = []
+
+    def gone() -> str:
+        if is_ready():
+            since.clear()
+            return ""
+        since.append(since[0] if since else time.monotonic())
+        unseen = time.monotonic() - since[0]
+        return (
+            f"the node serving {name} is gone (unseen for {unseen:.1f} s)" if unseen >= SERVER_GONE_S else ""
+        )
+
+    return gone
+
+
 def retry_while_busy(
     attempt: Callable[[float], Any],
     is_busy: Callable[[Any], bool],
@@ -141,14 +166,17 @@ class RosPorts:
         self._joints = msg
 
     # -- waiting ------------------------------------------------------------------------------
-    def _wait(self, future, timeout: float) -> bool:
-        """Wait for a future; StageError(CANCELED) as soon as the node shuts down."""
+    def _wait(self, future, timeout: float, gone: Callable[[], str] | None = None) -> bool:
+        """Wait for a future; False after ``timeout``. StageError(CANCELED) as soon as the node
+        shuts down; ``gone()`` (polled) returns why the server is dead, or "" while it lives."""
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         end = time.monotonic() + timeout
         while not done.wait(min(0.1, max(0.0, end - time.monotonic()))):
             if self.stop.is_set():
                 raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+            if gone is not None and (why := gone()):
+                raise _ServerGone(why)
             if time.monotonic() >= end:
                 return False
         return True
@@ -157,7 +185,12 @@ class RosPorts:
         if not client.wait_for_service(timeout_sec=self.config.wait_for_server):
             raise StageError(code, f"{what}: service {client.srv_name} is not available")
         future = client.call_async(request)
-        if not self._wait(future, timeout):
+        try:
+            answered = self._wait(future, timeout, _unseen(client.service_is_ready, client.srv_name))
+        except _ServerGone as gone:
+            client.remove_pending_request(future)
+            raise StageError(code, f"{what}: {gone}") from None
+        if not answered:
             client.remove_pending_request(future)
             raise StageError(code, f"{what}: {client.srv_name} gave no answer within {timeout:g} s")
         if future.exception() is not None:
@@ -343,20 +376,39 @@ class RosPorts:
         goal.max_force = float(cfg.max_force if max_force is None else max_force)
         goal.max_tracking_error = float(cfg.max_tracking_error)
         phases: list[int] = [-1]  # the furthest trajectory phase the driver reported
+        heard = [time.monotonic()]  # the driver's last feedback (10 Hz while it executes)
 
         def on_feedback(msg) -> None:
             phases[0] = max(phases[0], int(msg.feedback.phase))
+            heard[0] = time.monotonic()
+
+        unseen = _unseen(self._execute.server_is_ready, cfg.execute)
+
+        def gone() -> str:
+            if time.monotonic() - heard[0] > HEARTBEAT_S:
+                return f"the arm driver sent no feedback on {cfg.execute} for {HEARTBEAT_S:g} s"
+            return unseen()
 
         sent = self._execute.send_goal_async(goal, feedback_callback=on_feedback)
-        if not self._wait(sent, 10.0) or sent.result() is None:
-            return ExecutionReport(False, False, f"{cfg.execute} did not answer the goal within 10 s")
+        try:
+            if not self._wait(sent, 10.0, unseen) or sent.result() is None:
+                return ExecutionReport(False, False, f"{cfg.execute} did not answer the goal within 10 s")
+        except _ServerGone as why:
+            raise StageError(MissionCode.EXECUTION_FAILED, f"scoop not executed: {why}") from None
         handle = sent.result()
         if not handle.accepted:
             return ExecutionReport(False, False, f"{cfg.execute} rejected the scoop goal")
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False
-        while not self._wait(result_future, 0.2):
+        heard[0] = time.monotonic()
+        while True:
+            try:
+                if self._wait(result_future, 0.2, unseen if cancelled else gone):
+                    break
+            except _ServerGone as why:
+                handle.cancel_goal_async()  # if the driver is alive after all, it stops and retracts
+                raise StageError(MissionCode.EXECUTION_FAILED, f"scoop aborted: {why}") from None
             if not cancelled and self.should_cancel():
                 handle.cancel_goal_async()
                 cancelled = True

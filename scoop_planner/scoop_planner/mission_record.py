@@ -78,6 +78,13 @@ def validate_mission_id(mission_id: str) -> str:
     return mission_id
 
 
+def new_mission_id() -> str:
+    """A fresh mission id: ``mission-<local date-time>-<6 hex digits>``."""
+    import secrets
+
+    return time.strftime("mission-%Y%m%d-%H%M%S-") + secrets.token_hex(3)
+
+
 def record_path(directory: str | os.PathLike, mission_id: str) -> Path:
     """Path of the record of ``mission_id`` under ``directory``."""
     return Path(directory).expanduser() / f"{validate_mission_id(mission_id)}.mcap"
