@@ -166,6 +166,7 @@ class ArmDriverNode(Node):
         self._set_params = self.create_client(SetParameters, f"{ctrl}/set_parameters")
         self._get_params = self.create_client(GetParameters, f"{ctrl}/get_parameters")
         self._busy = threading.Lock()
+        self.stopping = threading.Event()  # SIGINT: a running scoop stops and retracts, then the node exits
         self._server = ActionServer(
             self,
             ExecuteScoop,
@@ -300,7 +301,7 @@ class ArmDriverNode(Node):
                     f"no current_pose from the controller for {state_timeout:.2f} s while streaming",
                 )
             if monitor is not None:
-                if goal_handle.is_cancel_requested:
+                if goal_handle.is_cancel_requested or self.stopping.is_set():
                     return "cancel", measured
                 violation = monitor.check(target[:3], None if measured is None else measured[:3], force)
                 if violation is not None:
@@ -387,6 +388,10 @@ class ArmDriverNode(Node):
                 )
             except ArmDriverError as exc:
                 raise _Abort(R.INVALID_TRAJECTORY, str(exc)) from exc
+            self.get_logger().info(
+                f"executing a trajectory of {len(schedule.poses)} poses ({schedule.time_from_start[-1]:.1f} s), "
+                f"stiffness {goal.stiffness}"
+            )
             deadline = time.monotonic() + float(self._p("controller_timeout"))
             while (measured := self._pose.get(float(self._p("state_timeout")))) is None:
                 if time.monotonic() > deadline:
@@ -410,7 +415,8 @@ class ArmDriverNode(Node):
             )
             if outcome == "cancel":
                 self._retract(goal_handle, measured)
-                result.error_code, result.error_msg = R.CANCELED, "cancelled; the arm was retracted"
+                why = "cancelled" if goal_handle.is_cancel_requested else "the driver is shutting down"
+                result.error_code, result.error_msg = R.CANCELED, f"{why}; the arm was retracted"
             else:
                 result.error_code, result.error_msg = R.SUCCESS, ""
         except _Abort as abort:
@@ -422,7 +428,7 @@ class ArmDriverNode(Node):
         if monitor is not None:
             result.peak_force, result.peak_tracking_error = monitor.peak_force, monitor.peak_tracking_error
         result.duration = self._now() - started
-        if result.error_code == R.CANCELED:
+        if result.error_code == R.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.error_code == R.SUCCESS:
             goal_handle.succeed()
@@ -431,14 +437,28 @@ class ArmDriverNode(Node):
         return result
 
 
+SHUTDOWN_RETRACT_S = 4.0  # on SIGINT, the longest wait for a running scoop's retraction
+
+
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    # Our own SIGINT/SIGTERM handler: rclpy's would end the context at once, and a scoop in
+    # progress could not stream its retraction.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = ArmDriverNode()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: node.stopping.set())
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not node.stopping.is_set():
             executor.spin_once(timeout_sec=0.2)
+        end = time.monotonic() + SHUTDOWN_RETRACT_S
+        while node._busy.locked() and time.monotonic() < end and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)  # the retraction needs pose updates
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -64,6 +64,7 @@ nodes:
     parameters:
       - package://scoop_bringup/config/cell.yaml
       - package://scoop_planner/config/mission.yaml
+      - {timeouts.wait_for_server: 30.0}  # a respawned scorer or driver needs ~10 s to serve again
     required: true
     respawn: true
     respawn_delay: 1.0

@@ -33,6 +33,8 @@ def _nodes(context, *args, **kwargs):
                 arguments=spec.arguments,
                 additional_env=spec.env,
                 output="screen",
+                respawn=spec.respawn,  # launch has no max_restarts: it respawns without a limit
+                respawn_delay=spec.respawn_delay if spec.respawn else None,
             )
         )
     return actions

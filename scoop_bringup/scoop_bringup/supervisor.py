@@ -106,6 +106,7 @@ class Supervisor:
         self.processes: dict[str, NodeProcess] = {}
         self.restarts: dict[str, int] = {}  # label -> times respawned
         self._respawn_at: dict[str, float] = {}  # label -> monotonic time of its next start
+        self.ended_by = ""  # why spin() ended the graph by itself ("" while it runs)
         self._stopping = threading.Event()
         self._lock = threading.RLock()  # start/poll/stop from the watch thread and the caller
         self._watcher: threading.Thread | None = None
@@ -185,7 +186,8 @@ class Supervisor:
                 if self._schedule_respawn(proc):
                     continue
                 if proc.spec.required:
-                    self.log(f"[launch] required node {proc.label} exited: stopping the graph")
+                    self.ended_by = f"required node {proc.label} exited"
+                    self.log(f"[launch] {self.ended_by}: stopping the graph")
                     return 1
             self._respawn_due()
             if not self._respawn_at and all(not p.alive() for p in self.processes.values()):

@@ -1,0 +1,178 @@
+"""``scoop_mission`` on the whole simulated graph, as an operator runs it (``make mission``).
+
+One run: after the first attempt the mission node is killed (kill -9); the graph respawns it
+and scoop_mission sends the goal again, so the mission resumes from its record by itself.
+After the next attempt, Ctrl-C (SIGINT) to scoop_mission: it cancels the mission, waits for
+its result, stops the graph and exits within 10 s, and no process of the graph is left. The
+record holds every executed attempt exactly once.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+
+from scoop_planner.mission_record import read_record
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+class Cli:
+    """scoop_mission as a child process in its own session (the operator's terminal)."""
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.proc = subprocess.Popen(
+            ["scoop_mission", *args],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            text=True,
+        )
+        self.lines: list[str] = []
+        self.times: list[float] = []  # monotonic time each line arrived
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.times.append(time.monotonic())
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout: float) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.lines):
+                if re.search(pattern, line):
+                    return line
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.2)
+        raise AssertionError(f"no line matching {pattern!r} within {timeout} s:\n" + "\n".join(self.lines))
+
+    def count(self, pattern: str) -> int:
+        return sum(1 for line in list(self.lines) if re.search(pattern, line))
+
+
+def graph_pids(log: str) -> dict[str, list[int]]:
+    """Every pid the graph started, per node (respawns included), from graph.log."""
+    pids: dict[str, list[int]] = {}
+    for m in re.finditer(r"\[launch\] started (\S+) \(\S+\) pid (\d+)", log):
+        pids.setdefault(m.group(1), []).append(int(m.group(2)))
+    return pids
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_path, ros_domain_id):
+    if shutil.which("scoop_mission") is None:
+        pytest.skip("scoop_mission is not installed yet")
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    cli = Cli(
+        [
+            "--policy", "vol-max", "--threshold", "1.0", "--budget", "6", "--seed", "4",
+            "--mission-id", "cli-crash", "--out", str(out), "--domain-id", str(ros_domain_id),
+        ],
+        env,
+    )  # fmt: skip
+    try:
+        cli.wait_for(r"^attempt  1:", timeout=600)
+        pids = graph_pids((out / "graph.log").read_text())
+        os.killpg(pids["scoop_mission"][0], signal.SIGKILL)
+        cli.wait_for(r"the mission node died; mission cli-crash resumes", timeout=15)
+        cli.wait_for(r"^attempt  2:", timeout=600)  # from the respawned node, resuming the record
+        pids = graph_pids((out / "graph.log").read_text())
+        assert len(pids["scoop_mission"]) == 2  # respawned once, no operator step
+        log = out / "graph.log"
+        moves = log.read_text().count("executing a trajectory")
+        end = time.monotonic() + 300
+        while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
+            time.sleep(0.1)
+        time.sleep(1.0)  # mid-scoop
+        t0 = time.monotonic()
+        os.kill(cli.proc.pid, signal.SIGINT)  # Ctrl-C, mid-mission
+        code = cli.proc.wait(timeout=15)
+        took = time.monotonic() - t0
+    finally:
+        if cli.proc.poll() is None:
+            os.killpg(cli.proc.pid, signal.SIGKILL)
+    text = "\n".join(cli.lines)
+    print(f"\n{text}\n[test] scoop_mission exited {code} {took:.1f} s after SIGINT")
+    assert code == 130 and took < 10.0, (code, took, text)
+    assert "cancelling the mission" in text and "graph stopped" in text
+    log_text = (out / "graph.log").read_text()
+    left = [(name, pid) for name, ps in graph_pids(log_text).items() for pid in ps if alive(pid)]
+    assert not left, left
+    exits = re.findall(r"\[launch\] (\S+) \(pid \d+\) exited with (.+)", log_text)
+    print("[test] node exits:", exits)
+    assert all(how == "code 0" for _name, how in exits[1:]), exits  # [0]: the kill -9'd mission node
+    attempts = [o.attempt for o in read_record(out / "records" / "cli-crash.mcap", "cli-crash").outcomes]
+    assert attempts == list(range(1, len(attempts) + 1)) and len(attempts) >= 2, attempts
+    assert cli.count(r"^attempt  1:") == 1  # printed once although both nodes reported the mission
+
+
+@pytest.mark.parametrize("victim", ["scoop_arm_driver", "scoop_scorer", "scoop_sim"])
+def test_a_killed_node_is_respawned_or_named(tmp_path, ros_domain_id, victim):
+    """kill -9 a node mid-mission: the mission completes (respawned node) or ends within 10 s with
+    a message naming the dead node; every executed attempt is in the record once."""
+    if shutil.which("scoop_mission") is None:
+        pytest.skip("scoop_mission is not installed yet")
+    out = tmp_path / "run"
+    policy = "codega-ucb" if victim == "scoop_scorer" else "vol-max"
+    cli = Cli(
+        [
+            "--policy", policy, "--threshold", "1.0", "--budget", "3", "--seed", "5",
+            "--mission-id", "kill", "--out", str(out), "--domain-id", str(ros_domain_id),
+        ],
+        dict(os.environ),
+    )  # fmt: skip
+    try:
+        cli.wait_for(r"^attempt  1:", timeout=600)
+        log = out / "graph.log"
+        if victim == "scoop_arm_driver":  # mid-scoop: once the driver starts the next trajectory
+            moves = log.read_text().count("executing a trajectory")
+            end = time.monotonic() + 300
+            while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
+                time.sleep(0.1)
+            time.sleep(1.0)
+        pids = graph_pids(log.read_text())
+        os.killpg(pids[victim][0], signal.SIGKILL)
+        t_kill = time.monotonic()
+        code = cli.proc.wait(timeout=600)
+        took = time.monotonic() - t_kill
+    finally:
+        if cli.proc.poll() is None:
+            os.killpg(cli.proc.pid, signal.SIGKILL)
+    text = "\n".join(cli.lines)
+    print(f"\n{text}\n[test] {victim} killed; scoop_mission exited {code} {took:.1f} s later")
+    completed = "BUDGET_EXHAUSTED" in text
+    named = (
+        victim in text
+        or {"scoop_arm_driver": "arm driver", "scoop_scorer": "score", "scoop_sim": "scoop_sim"}[victim]
+        in text
+    )
+    assert completed or named, text
+    if not completed:  # the result names the dead node within 10 s of the kill
+        t_result = next(
+            t for t, line in zip(cli.times, cli.lines, strict=True) if t > t_kill and "[mission] " in line
+        )
+        assert t_result - t_kill < 10.0, (t_result - t_kill, text)
+    attempts = [o.attempt for o in read_record(out / "records" / "kill.mcap", "kill").outcomes]
+    assert attempts == list(range(1, len(attempts) + 1)), attempts
+    left = [(n, p) for n, ps in graph_pids((out / "graph.log").read_text()).items() for p in ps if alive(p)]
+    assert not left, left
