@@ -392,6 +392,12 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             if time.monotonic() > deadline:
                 _cancel(handle, result_future, args.mission_id, f"no result within {args.timeout:g} s")
                 return 1
+            if supervisor is not None and supervisor.ended_by:
+                print(
+                    f"[mission] {supervisor.ended_by}: the graph is stopping; see {out / 'graph.log'}",
+                    flush=True,
+                )
+                return 1
             if watch.died():
                 print(
                     f"[mission] the mission node died; mission {args.mission_id} resumes from its record "
