@@ -176,3 +176,50 @@ def test_a_killed_node_is_respawned_or_named(tmp_path, ros_domain_id, victim):
     assert attempts == list(range(1, len(attempts) + 1)), attempts
     left = [(n, p) for n, ps in graph_pids((out / "graph.log").read_text()).items() for p in ps if alive(p)]
     assert not left, left
+
+
+def test_every_node_exits_within_5_s_of_sigint_mid_scoop(tmp_path, ros_domain_id):
+    """SIGINT straight to every node of the graph while the arm is scooping (no cancel first)."""
+    if shutil.which("scoop_mission") is None:
+        pytest.skip("scoop_mission is not installed yet")
+    out = tmp_path / "run"
+    cli = Cli(
+        [
+            "--policy", "vol-max", "--threshold", "1.0", "--budget", "3", "--seed", "6",
+            "--mission-id", "sigint", "--out", str(out), "--domain-id", str(ros_domain_id),
+        ],
+        dict(os.environ),
+    )  # fmt: skip
+    log = out / "graph.log"
+    try:
+        cli.wait_for(r"^attempt  1:", timeout=600)
+        moves = log.read_text().count("executing a trajectory")
+        end = time.monotonic() + 300
+        while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
+            time.sleep(0.1)
+        time.sleep(1.0)  # mid-scoop
+        pids = {name: ps[-1] for name, ps in graph_pids(log.read_text()).items()}
+        t0 = time.monotonic()
+        for pid in pids.values():
+            os.killpg(pid, signal.SIGINT)
+        took: dict[str, float] = {}
+        while len(took) < len(pids) and time.monotonic() - t0 < 20:
+            for name, pid in pids.items():
+                if name not in took and not alive(pid):
+                    took[name] = time.monotonic() - t0
+            time.sleep(0.05)
+    finally:
+        os.killpg(cli.proc.pid, signal.SIGINT)
+        try:
+            cli.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(cli.proc.pid, signal.SIGKILL)
+    print(f"\n[test] seconds from SIGINT to exit: { {k: round(v, 1) for k, v in took.items()} }")
+    assert set(took) == set(pids) and max(took.values()) < 5.0, took
+    text = log.read_text()
+    # The driver began its retraction before it exited (with the simulated controller stopping at
+    # the same time it may not finish: the driver waits at most 4 s for it).
+    driver_lines = [line for line in text.splitlines() if line.startswith("[scoop_arm_driver]")]
+    assert any("retract" in line for line in driver_lines[-3:]), driver_lines[-3:]
+    attempts = [o.attempt for o in read_record(out / "records" / "sigint.mcap", "sigint").outcomes]
+    assert attempts == list(range(1, len(attempts) + 1)), attempts

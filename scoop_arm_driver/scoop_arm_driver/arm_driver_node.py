@@ -417,6 +417,7 @@ class ArmDriverNode(Node):
                 self._retract(goal_handle, measured)
                 why = "cancelled" if goal_handle.is_cancel_requested else "the driver is shutting down"
                 result.error_code, result.error_msg = R.CANCELED, f"{why}; the arm was retracted"
+                self.get_logger().info(f"scoop stopped: {result.error_msg}")
             else:
                 result.error_code, result.error_msg = R.SUCCESS, ""
         except _Abort as abort:
