@@ -129,7 +129,8 @@ def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_
 @pytest.mark.parametrize("victim", ["scoop_arm_driver", "scoop_scorer", "scoop_sim"])
 def test_a_killed_node_is_respawned_or_named(tmp_path, ros_domain_id, victim):
     """kill -9 a node mid-mission: the mission completes (respawned node) or ends within 10 s with
-    a message naming the dead node; every executed attempt is in the record once."""
+    a message naming the dead node (it leaves discovery within the 4 s lease); every executed
+    attempt is in the record once."""
     if shutil.which("scoop_mission") is None:
         pytest.skip("scoop_mission is not installed yet")
     out = tmp_path / "run"
@@ -217,9 +218,11 @@ def test_every_node_exits_within_5_s_of_sigint_mid_scoop(tmp_path, ros_domain_id
     print(f"\n[test] seconds from SIGINT to exit: { {k: round(v, 1) for k, v in took.items()} }")
     assert set(took) == set(pids) and max(took.values()) < 5.0, took
     text = log.read_text()
-    # The driver began its retraction before it exited (with the simulated controller stopping at
-    # the same time it may not finish: the driver waits at most 4 s for it).
+    # The driver stopped its scoop before it exited: retracting, or (the simulated controller
+    # stops at the same moment) giving up on a controller that no longer answers.
     driver_lines = [line for line in text.splitlines() if line.startswith("[scoop_arm_driver]")]
-    assert any("retract" in line for line in driver_lines[-3:]), driver_lines[-3:]
+    assert any(
+        w in line for line in driver_lines[-3:] for w in ("retract", "scoop aborted", "scoop stopped")
+    ), driver_lines[-3:]
     attempts = [o.attempt for o in read_record(out / "records" / "sigint.mcap", "sigint").outcomes]
     assert attempts == list(range(1, len(attempts) + 1)), attempts

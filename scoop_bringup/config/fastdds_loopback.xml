@@ -8,9 +8,11 @@
   leaves its segments in /dev/shm. With the range left at SUBNET and this profile the
   effect is the same (only this machine takes part) and nothing is left behind.
 
-  Liveness: a participant's lease is 3 s, announced every second (Fast DDS's defaults are
+  Liveness: a participant's lease is 4 s, announced every second (Fast DDS's defaults are
   20 s and 3 s), so a node that dies without saying goodbye (kill -9, a crash) drops out
-  of every other node's graph within about 3 s and its clients see its servers go.
+  of every other node's graph within about 4 s and its clients see its servers go. Four
+  announcements per lease leave room for a loaded machine (a missed lease would drop a
+  live node's endpoints until its next announcement).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -26,7 +28,7 @@
     <rtps>
       <builtin>
         <discovery_config>
-          <leaseDuration><sec>3</sec></leaseDuration>
+          <leaseDuration><sec>4</sec></leaseDuration>
           <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
         </discovery_config>
       </builtin>

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from scoop_bringup.cli_args import finite_or_none
-from scoop_planner.mission import MissionCode
+from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
 CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's result ...
@@ -147,9 +147,9 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--threshold",
-        type=float_in(0.0, None, low_open=True),
+        type=float_in(0.0, MAX_THRESHOLD_VOLUME, low_open=True),
         default=DEFAULT_THRESHOLD,
-        help="required volume B, m^3 (> 0)",
+        help=f"required volume B, m^3, in (0, {MAX_THRESHOLD_VOLUME:g}]",
     )
     ap.add_argument(
         "--budget", type=int_in(0, 2**16 - 1), default=20, help="attempt budget, 0..65535 (0 = 20)"
@@ -160,7 +160,12 @@ def parser() -> argparse.ArgumentParser:
         choices=["auto", *POLICIES],
         help="auto = codega-ucb with scoop_model's default model, vol-max while there is none",
     )
-    ap.add_argument("--gamma", type=float_in(None, None), default=-1.0, help="UCB weight; negative = 2.0")
+    ap.add_argument(
+        "--gamma",
+        type=float_in(None, MAX_GAMMA),
+        default=-1.0,
+        help=f"UCB weight, <= {MAX_GAMMA:g}; negative = 2.0",
+    )
     ap.add_argument(
         "--mission-id", type=mission_id_arg, default="", help="resume this mission id (or name a new one)"
     )
@@ -250,7 +255,7 @@ class MissionWatch:
 
     With a graph this command started, its supervisor knows at once (the process exited or
     was respawned: another pid); with ``--no-graph``, the action server stays unseen for
-    ``SERVER_GONE_S`` (discovery drops a dead node within the graph profile's 3 s lease).
+    ``SERVER_GONE_S`` (discovery drops a dead node within the graph profile's 4 s lease).
     """
 
     def __init__(self, client, supervisor=None) -> None:

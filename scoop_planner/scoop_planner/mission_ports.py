@@ -82,8 +82,7 @@ class PortConfig:
     screen: bool = True  # screen actions with the local planner core before planning requests
 
 
-SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~3 s) is gone
-HEARTBEAT_S = 4.0  # an executing ExecuteScoop goal without feedback this long: the driver is gone
+SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~4 s) is gone
 
 
 class _ServerGone(Exception):
@@ -376,18 +375,13 @@ class RosPorts:
         goal.max_force = float(cfg.max_force if max_force is None else max_force)
         goal.max_tracking_error = float(cfg.max_tracking_error)
         phases: list[int] = [-1]  # the furthest trajectory phase the driver reported
-        heard = [time.monotonic()]  # the driver's last feedback (10 Hz while it executes)
 
         def on_feedback(msg) -> None:
             phases[0] = max(phases[0], int(msg.feedback.phase))
-            heard[0] = time.monotonic()
 
-        unseen = _unseen(self._execute.server_is_ready, cfg.execute)
-
-        def gone() -> str:
-            if time.monotonic() - heard[0] > HEARTBEAT_S:
-                return f"the arm driver sent no feedback on {cfg.execute} for {HEARTBEAT_S:g} s"
-            return unseen()
+        # Not a feedback heartbeat: the driver sends none while it sets the controller's
+        # stiffness or waits for its state, which takes seconds on a loaded machine.
+        unseen = _unseen(self._execute.server_is_ready, f"{cfg.execute} (the arm driver)")
 
         sent = self._execute.send_goal_async(goal, feedback_callback=on_feedback)
         try:
@@ -401,10 +395,9 @@ class RosPorts:
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False
-        heard[0] = time.monotonic()
         while True:
             try:
-                if self._wait(result_future, 0.2, unseen if cancelled else gone):
+                if self._wait(result_future, 0.2, unseen):
                     break
             except _ServerGone as why:
                 handle.cancel_goal_async()  # if the driver is alive after all, it stops and retracts
