@@ -70,6 +70,15 @@ def graph_pids(log: str) -> dict[str, list[int]]:
     return pids
 
 
+def wait_mid_scoop(log) -> None:
+    """Wait until the arm driver starts its next trajectory (graph.log), then 1 s into it."""
+    moves = log.read_text().count("executing a trajectory")
+    end = time.monotonic() + 300
+    while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(1.0)
+
+
 def alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -98,12 +107,7 @@ def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_
         cli.wait_for(r"^attempt  2:", timeout=600)  # from the respawned node, resuming the record
         pids = graph_pids((out / "graph.log").read_text())
         assert len(pids["scoop_mission"]) == 2  # respawned once, no operator step
-        log = out / "graph.log"
-        moves = log.read_text().count("executing a trajectory")
-        end = time.monotonic() + 300
-        while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
-            time.sleep(0.1)
-        time.sleep(1.0)  # mid-scoop
+        wait_mid_scoop(out / "graph.log")
         t0 = time.monotonic()
         os.kill(cli.proc.pid, signal.SIGINT)  # Ctrl-C, mid-mission
         code = cli.proc.wait(timeout=15)
@@ -145,12 +149,8 @@ def test_a_killed_node_is_respawned_or_named(tmp_path, ros_domain_id, victim):
     try:
         cli.wait_for(r"^attempt  1:", timeout=600)
         log = out / "graph.log"
-        if victim == "scoop_arm_driver":  # mid-scoop: once the driver starts the next trajectory
-            moves = log.read_text().count("executing a trajectory")
-            end = time.monotonic() + 300
-            while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
-                time.sleep(0.1)
-            time.sleep(1.0)
+        if victim == "scoop_arm_driver":
+            wait_mid_scoop(log)
         pids = graph_pids(log.read_text())
         os.killpg(pids[victim][0], signal.SIGKILL)
         t_kill = time.monotonic()
@@ -194,11 +194,7 @@ def test_every_node_exits_within_5_s_of_sigint_mid_scoop(tmp_path, ros_domain_id
     log = out / "graph.log"
     try:
         cli.wait_for(r"^attempt  1:", timeout=600)
-        moves = log.read_text().count("executing a trajectory")
-        end = time.monotonic() + 300
-        while log.read_text().count("executing a trajectory") == moves and time.monotonic() < end:
-            time.sleep(0.1)
-        time.sleep(1.0)  # mid-scoop
+        wait_mid_scoop(log)
         pids = {name: ps[-1] for name, ps in graph_pids(log.read_text()).items()}
         t0 = time.monotonic()
         for pid in pids.values():

@@ -8,18 +8,20 @@
 
 from __future__ import annotations
 
-import shutil
 import threading
 import time
-from pathlib import Path
 
 import pytest
-import yaml
 
-from scoop_bringup.testing import call, get_result, send_goal, wait_for_action, wait_for_service
+from scoop_bringup.testing import (
+    get_result,
+    reset_test_terrain,
+    send_goal,
+    sim_mission_nodes,
+    wait_for_action,
+)
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
-from scoop_msgs.srv import ResetTerrain
 from scoop_planner.mission_record import read_record
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -28,21 +30,7 @@ UNREACHABLE_B = 1.0  # m^3: no scoop reaches it, so a mission runs exactly its b
 
 
 def _graph_spec(tmp_path):
-    from scoop_bringup.graph_spec import load_graph
-    from scoop_bringup.launch_cli import resolve_graph
-
-    path = resolve_graph("sim_mission")
-    with open(path) as f:
-        nodes = yaml.safe_load(f)["nodes"]
-    missing = [f"{n['package']}/{n['executable']}" for n in nodes if shutil.which(n["executable"]) is None]
-    if missing:
-        pytest.skip(f"graph executables not installed yet: {', '.join(missing)}")
-    for n in nodes:
-        if n["executable"] == "mission_node":
-            n["parameters"] = [*n.get("parameters", []), {"record_dir": str(tmp_path / "records")}]
-    base_dir = str(Path(path).parent)
-    load_graph(nodes, base_dir=base_dir)  # validates
-    return nodes, base_dir
+    return sim_mission_nodes(tmp_path / "records")
 
 
 class Outcomes:
@@ -66,11 +54,7 @@ class Outcomes:
 
 
 def _prepare(ros_node, seed):
-    reset = wait_for_service(ros_node, ResetTerrain, "/scoop_sim/reset_terrain", timeout=120)
-    spec = {"composition": "partition", "materials": ["Rock", "Sand"]}
-    res = call(reset, ResetTerrain.Request(seed=seed, spec_yaml=yaml.safe_dump(spec)), timeout=60)
-    assert res.error_code == 0, res.error_msg
-    # The mission node calibrates the empty scoop itself before a new mission's first scoop.
+    reset_test_terrain(ros_node, seed)  # the mission node calibrates the empty scoop itself
 
 
 def _policy():

@@ -1,4 +1,4 @@
-"""argparse value types with ranges, shared by the project's executables.
+"""argparse value types with ranges and checks of user-given values, shared by the project.
 
 A value outside its range is refused by argparse itself: one sentence naming the flag, the
 value and the valid range, exit code 2, before the program does anything. No rclpy here.
@@ -77,3 +77,12 @@ def finite_or_none(value: object) -> object:
     if isinstance(value, list | tuple):
         return [finite_or_none(v) for v in value]
     return value
+
+
+def non_finite_parameter(overrides: dict[str, object]) -> str:
+    """For a parameter callback: "" if every float (scalar or in a list) is finite, else why not."""
+    for name, value in overrides.items():
+        values = list(value) if isinstance(value, list | tuple) or hasattr(value, "tolist") else [value]
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            return f"{name} must be finite, got {value}"
+    return ""

@@ -239,3 +239,42 @@ def receive(node, msg_type, topic: str, timeout: float = 30.0, qos: Any = 10, co
     finally:
         node.destroy_subscription(sub)
     return got[0] if count == 1 else got
+
+
+def sim_mission_nodes(record_dir) -> tuple[list[dict], str]:
+    """The node entries of scoop_bringup's ``sim_mission`` graph with the mission node's records
+    under ``record_dir``, and the graph's folder (for ``graph.start(nodes, base_dir=...)``).
+    Skips the test while the graph's executables are not installed."""
+    import shutil
+    from pathlib import Path
+
+    import pytest
+    import yaml
+
+    from scoop_bringup.graph_spec import load_graph
+    from scoop_bringup.launch_cli import resolve_graph
+
+    path = resolve_graph("sim_mission")
+    with open(path) as f:
+        nodes = yaml.safe_load(f)["nodes"]
+    missing = [f"{n['package']}/{n['executable']}" for n in nodes if shutil.which(n["executable"]) is None]
+    if missing:
+        pytest.skip(f"graph executables not installed yet: {', '.join(missing)}")
+    for n in nodes:
+        if n["executable"] == "mission_node":
+            n["parameters"] = [*n.get("parameters", []), {"record_dir": str(record_dir)}]
+    base_dir = str(Path(path).parent)
+    load_graph(nodes, base_dir=base_dir)  # validates
+    return nodes, base_dir
+
+
+def reset_test_terrain(node, seed: int) -> None:
+    """Reset the simulator's tray to a seeded Rock/Sand partition (waits for the service)."""
+    import yaml
+
+    from scoop_msgs.srv import ResetTerrain
+
+    reset = wait_for_service(node, ResetTerrain, "/scoop_sim/reset_terrain", timeout=120)
+    spec = {"composition": "partition", "materials": ["Rock", "Sand"]}
+    res = call(reset, ResetTerrain.Request(seed=seed, spec_yaml=yaml.safe_dump(spec)), timeout=60)
+    assert res.error_code == 0, res.error_msg

@@ -45,6 +45,7 @@ from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
 from scoop_perception.tray_geometry import valid_depth_mask
 
 MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
+MAX_FUTURE_STAMP_S = 10.0  # images stamped further ahead of this node's clock are dropped
 
 SENSOR_QOS = {
     "reliable": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE),
@@ -183,9 +184,17 @@ class CaptureNode(Node):
             self._lock.notify_all()
 
     def _on_image(self, stream: str, msg: Image) -> None:
+        stamp = stamp_to_seconds(msg.header.stamp)
+        ahead = stamp - self.get_clock().now().nanoseconds * 1e-9
+        if ahead > MAX_FUTURE_STAMP_S:  # it would expire every real frame behind it (sync max_age)
+            self.get_logger().warning(
+                f"dropped a {stream} image stamped {ahead:.0f} s ahead of this node's clock",
+                throttle_duration_sec=5.0,
+            )
+            return
         with self._lock:
             self._sync.tolerance_s = float(self.get_parameter("sync.tolerance").value)
-            pairs = self._sync.push(stream, stamp_to_seconds(msg.header.stamp), msg)
+            pairs = self._sync.push(stream, stamp, msg)
             if pairs:
                 self._latest = (time.monotonic(), pairs[-1])
                 self._lock.notify_all()

@@ -47,6 +47,8 @@ from scoop_planner.errors import PlannerError
 from scoop_planner.vol_max import HeightMap, SweptVolumeModel, swept_intersection
 
 DEFAULT_MAX_ATTEMPTS = 20
+MAX_THRESHOLD_VOLUME = 1.0  # m^3: above what any tray holds (the cell's is 0.9 x 0.6 x 0.2 m)
+MAX_GAMMA = 100.0  # the largest UCB weight a goal may ask for (as the node's default_gamma)
 
 
 class MissionCode(IntEnum):
@@ -240,8 +242,14 @@ def validate_goal(
     threshold_volume: float, max_attempts: int, policy: str, gamma: float, mission_id: str
 ) -> MissionGoal:
     """Defaults applied (budget 0 -> 20, policy '' -> codega-ucb, gamma < 0 -> 2); PlannerError if invalid."""
-    if not (math.isfinite(threshold_volume) and threshold_volume > 0):
-        raise PlannerError(f"threshold_volume {threshold_volume}: give the required volume B in m^3, > 0")
+    if not (math.isfinite(threshold_volume) and 0 < threshold_volume <= MAX_THRESHOLD_VOLUME):
+        raise PlannerError(
+            f"threshold_volume {threshold_volume}: give the required volume B in m^3, in (0, {MAX_THRESHOLD_VOLUME:g}]"
+        )
+    if gamma > MAX_GAMMA:
+        raise PlannerError(
+            f"gamma {gamma}: give a UCB weight in [0, {MAX_GAMMA:g}], or a negative one for the default"
+        )
     budget = int(max_attempts) or DEFAULT_MAX_ATTEMPTS
     if budget < 1:
         raise PlannerError(

@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from scoop_bringup.cli_args import non_finite_parameter
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
@@ -194,6 +195,8 @@ class MissionNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         overrides = {p.name: p.value for p in params}
+        if why := non_finite_parameter(overrides):
+            return SetParametersResult(successful=False, reason=why)
         try:
             if any(k.startswith(("grid.", "tray.")) for k in overrides):
                 self._grid(overrides)

@@ -25,6 +25,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from scoop_bringup.cli_args import non_finite_parameter
 from scoop_msgs.msg import ScoopAction
 from scoop_msgs.srv import PlanScoopTrajectory
 from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE, CellGeometry
@@ -98,7 +99,12 @@ class TrajectoryNode(Node):
         for name, (default, desc) in _CELL.items():
             self.declare_parameter(name, [float(v) for v in default], ParameterDescriptor(description=desc))
         self.declare_parameter(
-            "scoop.width", DEFAULT_SCOOP_WIDTH, ParameterDescriptor(description="scoop blade width, m")
+            "scoop.width",
+            DEFAULT_SCOOP_WIDTH,
+            ParameterDescriptor(
+                description="scoop blade width, m",
+                floating_point_range=[FloatingPointRange(from_value=0.005, to_value=0.5, step=0.0)],
+            ),
         )
         self.declare_parameter(
             "joint_states_topic",
@@ -163,12 +169,14 @@ class TrajectoryNode(Node):
 
     def _on_set(self, params) -> SetParametersResult:
         overrides = {p.name: p.value for p in params}
+        if why := non_finite_parameter(overrides):
+            return SetParametersResult(successful=False, reason=why)
         if "max_velocity" in overrides and any(v > math.pi for v in overrides["max_velocity"]):
             return SetParametersResult(successful=False, reason="max_velocity must be <= pi rad/s (UR5e)")
         try:
             planner = ScoopTrajectoryPlanner(self._config_from(overrides))
-        except (PlannerError, TypeError, ValueError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+        except (PlannerError, TypeError, ValueError, ArithmeticError, MemoryError) as exc:
+            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: {exc}")
         with self._lock:
             self._planner = planner
         return SetParametersResult(successful=True)

@@ -324,6 +324,8 @@ def test_goal_validation():
         (float("nan"), 5, "", 2.0),
         (1e-4, 5, "bogus", 2.0),
         (1e-4, 5, "", float("inf")),
+        (1e308, 5, "", 2.0),  # more than any tray holds
+        (1e-4, 5, "", 1e308),  # a UCB weight above the node's range
     ]:
         with pytest.raises(PlannerError):
             validate_goal(*bad, "m")

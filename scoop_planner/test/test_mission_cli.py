@@ -20,6 +20,8 @@ from scoop_planner.mission_cli import main, mission_domain, parser
         ["--seed", "abc"],
         ["--gamma", "nan"],
         ["--gamma", "inf"],
+        ["--gamma", "101"],
+        ["--threshold", "2"],
         ["--threshold", "0"],
         ["--threshold", "-1e-5"],
         ["--threshold", "nan"],
