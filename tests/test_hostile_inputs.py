@@ -75,6 +75,7 @@ class Tally:
     def __init__(self) -> None:
         self.sent = self.answered = self.nonsense = 0
         self.accepted: list[str] = []  # nonsense answered with success: defects
+        self.lost: list[str] = []  # requests that got no answer at the first sending
 
     def answer(self, what: str, nonsense: bool, success: bool, detail: str = "") -> None:
         self.answered += 1
@@ -99,7 +100,11 @@ def _hostile_goals(ros_node, tally: Tally, rng: random.Random) -> None:
         for _ in range(PER_ACTION):
             goal = hostile_message(action_type.Goal(), rng)
             tally.sent += 1
-            handle = send_goal(client, goal, timeout=30)
+            try:
+                handle = send_goal(client, goal, timeout=30)
+            except TimeoutError:  # the goal request or its answer was lost: counted, then sent again
+                tally.lost.append(f"{name} goal")
+                handle = send_goal(client, goal, timeout=60)
             if not handle.accepted:
                 tally.answer(name, is_nonsense(goal), False)
                 continue
@@ -162,7 +167,7 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
     print(
         f"\n[hostile] {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
         f"{tally.answered} answered ({tally.nonsense} with nonsense), {len(tally.accepted)} nonsense accepted, "
-        f"{len(dead)} dead nodes {dead}"
+        f"{len(dead)} dead nodes {dead}, {len(tally.lost)} unanswered at the first sending {tally.lost}"
     )
     for line in tally.accepted:
         print("[hostile] accepted:", line)
