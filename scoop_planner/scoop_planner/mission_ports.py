@@ -380,7 +380,15 @@ class RosPorts:
             phases[0] = max(phases[0], int(msg.feedback.phase))
 
         # Not a feedback heartbeat: the driver sends none while it sets the controller's
-        # stiffness or waits for its state, which takes seconds on a loaded machine.
+        # stiffness or waits for its state, which takes seconds on a loaded machine. Nor only
+        # "is a server there": a respawned driver serves again within seconds, but the goal
+        # died with the old one. The goal's server is the process whose feedback publisher
+        # took it; once that endpoint leaves the graph, the goal is gone.
+        feedback_topic = f"{cfg.execute}/_action/feedback"
+
+        def endpoints() -> set[bytes]:
+            return {bytes(i.endpoint_gid) for i in self.node.get_publishers_info_by_topic(feedback_topic)}
+
         unseen = _unseen(self._execute.server_is_ready, f"{cfg.execute} (the arm driver)")
 
         sent = self._execute.send_goal_async(goal, feedback_callback=on_feedback)
@@ -395,9 +403,13 @@ class RosPorts:
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False
+        serving = endpoints()  # the driver that accepted the goal
+        goal_server = _unseen(
+            lambda: not serving or bool(serving & endpoints()), f"{cfg.execute} (the arm driver)"
+        )
         while True:
             try:
-                if self._wait(result_future, 0.2, unseen):
+                if self._wait(result_future, 0.2, goal_server):
                     break
             except _ServerGone as why:
                 handle.cancel_goal_async()  # if the driver is alive after all, it stops and retracts
