@@ -197,7 +197,8 @@ def wait_for_node(node, name: str, timeout: float = 30.0) -> None:
     raise TimeoutError(f"node {name} was not discovered within {timeout} s; seen: {node.get_node_names()}")
 
 
-def _wait_future(future, timeout: float, what: str):
+def wait_future(future, timeout: float, what: str):
+    """Wait for an rclpy future (a call, goal or result) and return its result."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
     if not done.wait(timeout):
@@ -207,17 +208,17 @@ def _wait_future(future, timeout: float, what: str):
 
 def call(client, request, timeout: float = 30.0):
     """Call a service and return its response."""
-    return _wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
+    return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
 
 
 def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None):
     """Send an action goal and return its (accepted or rejected) goal handle."""
-    return _wait_future(client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal")
+    return wait_future(client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal")
 
 
 def get_result(goal_handle, timeout: float = 60.0):
     """Wait for an accepted goal's result; returns the GetResult response (``.status``, ``.result``)."""
-    return _wait_future(goal_handle.get_result_async(), timeout, "action result")
+    return wait_future(goal_handle.get_result_async(), timeout, "action result")
 
 
 def receive(node, msg_type, topic: str, timeout: float = 30.0, qos: Any = 10, count: int = 1):
@@ -238,3 +239,42 @@ def receive(node, msg_type, topic: str, timeout: float = 30.0, qos: Any = 10, co
     finally:
         node.destroy_subscription(sub)
     return got[0] if count == 1 else got
+
+
+def sim_mission_nodes(record_dir) -> tuple[list[dict], str]:
+    """The node entries of scoop_bringup's ``sim_mission`` graph with the mission node's records
+    under ``record_dir``, and the graph's folder (for ``graph.start(nodes, base_dir=...)``).
+    Skips the test while the graph's executables are not installed."""
+    import shutil
+    from pathlib import Path
+
+    import pytest
+    import yaml
+
+    from scoop_bringup.graph_spec import load_graph
+    from scoop_bringup.launch_cli import resolve_graph
+
+    path = resolve_graph("sim_mission")
+    with open(path) as f:
+        nodes = yaml.safe_load(f)["nodes"]
+    missing = [f"{n['package']}/{n['executable']}" for n in nodes if shutil.which(n["executable"]) is None]
+    if missing:
+        pytest.skip(f"graph executables not installed yet: {', '.join(missing)}")
+    for n in nodes:
+        if n["executable"] == "mission_node":
+            n["parameters"] = [*n.get("parameters", []), {"record_dir": str(record_dir)}]
+    base_dir = str(Path(path).parent)
+    load_graph(nodes, base_dir=base_dir)  # validates
+    return nodes, base_dir
+
+
+def reset_test_terrain(node, seed: int) -> None:
+    """Reset the simulator's tray to a seeded Rock/Sand partition (waits for the service)."""
+    import yaml
+
+    from scoop_msgs.srv import ResetTerrain
+
+    reset = wait_for_service(node, ResetTerrain, "/scoop_sim/reset_terrain", timeout=120)
+    spec = {"composition": "partition", "materials": ["Rock", "Sand"]}
+    res = call(reset, ResetTerrain.Request(seed=seed, spec_yaml=yaml.safe_dump(spec)), timeout=60)
+    assert res.error_code == 0, res.error_msg

@@ -1,28 +1,49 @@
-"""scoop_collect's arguments: a bad value exits 2 with one sentence, before any simulation."""
+"""scoop_collect's command line: bad values exit 2 with one sentence before any file is written."""
 
 from __future__ import annotations
 
 import pytest
 
 from scoop_model import collect
+from scoop_model.collect import main, parser
 
 
 @pytest.mark.parametrize(
-    ("argv", "says"),
+    "flags",
     [
-        (["--scoops", "0"], "outside [1, 100000]"),
-        (["--workers", "x"], "not a whole number"),
-        (["--seed", "-3"], "outside"),
-        (["--terrains", "1-a"], "plan indices such as 0-9,12"),
+        ["--terrains", "abc"],
+        ["--terrains", "99-3"],
+        ["--terrains", "500"],
+        ["--terrains", "1,,2"],
+        ["--width", "-10"],
+        ["--width", "0", "--height", "0"],
+        ["--height", "5000"],
+        ["--scoops", "-5"],
+        ["--scoops", "0"],
+        ["--workers", "0"],
+        ["--workers", "-1"],
+        ["--seed", "-1"],
     ],
 )
-def test_bad_arguments_exit_2_with_a_sentence(tmp_path, argv, says, capsys):
-    with pytest.raises(SystemExit) as exc:
-        collect.main(["--db", "test", "--out", str(tmp_path / "db"), *argv])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert says in err and "Traceback" not in err
-    assert not (tmp_path / "db").exists()
+def test_bad_values_exit_2_and_write_nothing(flags, tmp_path, capsys):
+    out = tmp_path / "db"
+    with pytest.raises(SystemExit) as exit_:
+        main(["--db", "test", "--out", str(out), *flags])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("scoop_collect: error: argument " + flags[0]), err
+    assert not out.exists()
+
+
+def test_an_output_folder_that_cannot_be_made(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--db", "test", "--out", "/dev/null/x", "--scoops", "1"])
+    assert exit_.value.code == 2 and "--out: cannot create /dev/null/x" in capsys.readouterr().err
+
+
+def test_terrain_ranges_parse():
+    args = parser().parse_args(["--db", "offline", "--out", "x", "--terrains", "0-2,7,2"])
+    assert args.terrains == [0, 1, 2, 7]
 
 
 def test_scoop_material_prefers_what_the_bowl_held():

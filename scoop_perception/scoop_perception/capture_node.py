@@ -44,6 +44,9 @@ from scoop_perception.observation_store import ObservationStore
 from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
 from scoop_perception.tray_geometry import valid_depth_mask
 
+MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
+MAX_FUTURE_STAMP_S = 10.0  # images stamped further ahead of this node's clock are dropped
+
 SENSOR_QOS = {
     "reliable": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE),
     "best_effort": qos_profile_sensor_data,
@@ -181,9 +184,17 @@ class CaptureNode(Node):
             self._lock.notify_all()
 
     def _on_image(self, stream: str, msg: Image) -> None:
+        stamp = stamp_to_seconds(msg.header.stamp)
+        ahead = stamp - self.get_clock().now().nanoseconds * 1e-9
+        if ahead > MAX_FUTURE_STAMP_S:  # it would expire every real frame behind it (sync max_age)
+            self.get_logger().warning(
+                f"dropped a {stream} image stamped {ahead:.0f} s ahead of this node's clock",
+                throttle_duration_sec=5.0,
+            )
+            return
         with self._lock:
             self._sync.tolerance_s = float(self.get_parameter("sync.tolerance").value)
-            pairs = self._sync.push(stream, stamp_to_seconds(msg.header.stamp), msg)
+            pairs = self._sync.push(stream, stamp, msg)
             if pairs:
                 self._latest = (time.monotonic(), pairs[-1])
                 self._lock.notify_all()
@@ -210,12 +221,13 @@ class CaptureNode(Node):
         requested_at = time.monotonic()
         request_stamp = self.get_clock().now().nanoseconds * 1e-9
         timeout = (
-            request.timeout if request.timeout > 0 else float(self.get_parameter("capture.timeout").value)
+            request.timeout if request.timeout != 0 else float(self.get_parameter("capture.timeout").value)
         )
-        if not np.isfinite(timeout) or timeout > 600:
-            response.error_code = CaptureObservation.Response.TIMEOUT
+        if not (np.isfinite(timeout) and 0 < timeout <= MAX_TIMEOUT_S):
+            response.error_code = CaptureObservation.Response.INVALID_REQUEST
             response.error_msg = (
-                f"timeout must be a finite number of seconds in (0, 600]; got {request.timeout}"
+                f"timeout must be a finite number of seconds in (0, {MAX_TIMEOUT_S:g}], or 0 for the "
+                f"node's default; got {request.timeout}"
             )
             return response
         pair = self._wait_pair(requested_at, request_stamp, timeout)

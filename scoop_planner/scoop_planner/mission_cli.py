@@ -25,9 +25,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from scoop_planner.mission import MissionCode
+from scoop_model.cli_args import finite_or_none
+from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
+CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's result ...
+STOP_GRAPH_S = 3.0  # ... then this long for the graph's nodes to end on SIGINT (then SIGTERM/SIGKILL)
+SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node died
+RESPAWN_WAIT_S = 60.0  # wait this long for a respawned mission node to serve again
 
 
 def default_model_exists() -> bool:
@@ -108,75 +113,204 @@ def format_attempt(o) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
+def mission_id_arg(text: str) -> str:
+    """argparse type of ``--mission-id``: empty (a new id) or a valid record name."""
+    from scoop_planner.errors import PlannerError
+    from scoop_planner.mission_record import validate_mission_id
+
+    if not text:
+        return text
+    try:
+        return validate_mission_id(text)
+    except PlannerError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def parser() -> argparse.ArgumentParser:
+    """scoop_mission's flags; every value is checked here, before anything is started or written."""
+    from scoop_model.cli_args import float_in, int_in
+    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID
+    from scoop_planner.decision import POLICIES
+
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
     ap.add_argument("--no-graph", action="store_true", help="use a graph that is already running")
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a free-ish one)")
-    ap.add_argument("--seed", type=int, default=3, help="terrain seed; picks one of the 15 test terrains")
-    ap.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD, help="required volume B, m^3")
-    ap.add_argument("--budget", type=int, default=20)
+    ap.add_argument(
+        "--domain-id",
+        type=int_in(0, MAX_DOMAIN_ID),
+        default=None,
+        help=f"ROS_DOMAIN_ID (default: a free-ish one; with --no-graph $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID}, "
+        "as scoop_launch)",
+    )
+    ap.add_argument(
+        "--seed", type=int_in(0, 2**32 - 1), default=3, help="terrain seed; picks one of the 15 test terrains"
+    )
+    ap.add_argument(
+        "--threshold",
+        type=float_in(0.0, MAX_THRESHOLD_VOLUME, low_open=True),
+        default=DEFAULT_THRESHOLD,
+        help=f"required volume B, m^3, in (0, {MAX_THRESHOLD_VOLUME:g}]",
+    )
+    ap.add_argument(
+        "--budget", type=int_in(0, 2**16 - 1), default=20, help="attempt budget, 0..65535 (0 = 20)"
+    )
     ap.add_argument(
         "--policy",
         default="auto",
-        help="codega-ucb | greedy | vol-max | random | auto (codega-ucb with scoop_model's default model, "
-        "vol-max while there is none)",
+        choices=["auto", *POLICIES],
+        help="auto = codega-ucb with scoop_model's default model, vol-max while there is none",
     )
-    ap.add_argument("--gamma", type=float, default=-1.0, help="UCB weight; negative = 2.0")
-    ap.add_argument("--mission-id", default="", help="resume this mission id (or name a new one)")
+    ap.add_argument(
+        "--gamma",
+        type=float_in(None, MAX_GAMMA),
+        default=-1.0,
+        help=f"UCB weight, <= {MAX_GAMMA:g}; negative = 2.0",
+    )
+    ap.add_argument(
+        "--mission-id", type=mission_id_arg, default="", help="resume this mission id (or name a new one)"
+    )
     ap.add_argument("--out", default="", help="output folder (default runs/mission-<time>)")
-    ap.add_argument("--timeout", type=float, default=1800.0, help="s to wait for the mission")
+    ap.add_argument(
+        "--timeout",
+        type=float_in(0.0, 7 * 86400.0, low_open=True),
+        default=1800.0,
+        help="s to wait for the mission",
+    )
+    return ap
+
+
+def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = None) -> int:
+    """The ROS domain: --domain-id; with --no-graph the running graph's ($ROS_DOMAIN_ID, as
+    scoop_launch); else one picked from the pid for the graph this command starts."""
+    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID
+
+    env = os.environ if environ is None else environ
+    if args.domain_id is not None:
+        return args.domain_id
+    if args.no_graph:
+        return int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
+    return 100 + os.getpid() % 100
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = parser()
     args = ap.parse_args(argv)
+    from scoop_bringup.supervisor import MAX_DOMAIN_ID, graph_environment
+
+    try:
+        domain = mission_domain(args)
+    except ValueError:
+        domain = -1
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        ap.error(
+            f"$ROS_DOMAIN_ID is {os.environ.get('ROS_DOMAIN_ID')!r}, not in 0..{MAX_DOMAIN_ID}; give --domain-id"
+        )
+    try:
+        out = Path(args.out or f"runs/mission-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        ap.error(f"--out {args.out}: cannot create the folder ({exc.strerror})")
     if args.policy == "auto":
         args.policy = "codega-ucb" if default_model_exists() else "vol-max"
         if args.policy == "vol-max":
             print("[mission] scoop_model has no default model yet: running the vol-max policy")
 
-    out = Path(args.out or f"runs/mission-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
     supervisor = None
     if not args.no_graph:
         from scoop_bringup.graph_spec import load_graph
         from scoop_bringup.launch_cli import resolve_graph
-        from scoop_bringup.supervisor import Supervisor, graph_environment
+        from scoop_bringup.supervisor import Supervisor
 
         specs = load_graph(resolve_graph(args.graph))
         for spec in specs:
             if spec.executable == "mission_node":
                 spec.parameters["record_dir"] = str(out / "records")
         logfile = open(out / "graph.log", "w")
-        supervisor = Supervisor(specs, graph_environment(domain), log=lambda line: logfile.write(line + "\n"))
+        supervisor = Supervisor(
+            specs, graph_environment(domain), log=lambda line: (logfile.write(line + "\n"), logfile.flush())
+        )
         supervisor.start()
+        supervisor.watch()  # reports exits, respawns the nodes the graph file says to
         print(
             f"[mission] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={domain}; log {out / 'graph.log'}"
         )
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    if supervisor is not None:
-        from scoop_bringup.supervisor import graph_environment
+    for k, v in graph_environment(domain).items():  # the domain and discovery of the graph's nodes
+        if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
+            os.environ[k] = v
+    if not args.mission_id:  # named here, so the mission can be resumed if its node dies
+        from scoop_planner.mission_record import new_mission_id
 
-        for k, v in graph_environment(domain).items():
-            if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
-                os.environ[k] = v
+        args.mission_id = new_mission_id()
     try:
-        return _run(args, out)
+        return _run(args, out, domain, supervisor)
     finally:
         if supervisor is not None:
-            supervisor.stop()
-            print("[mission] graph stopped")
+            t0 = time.monotonic()
+            supervisor.stop(timeout=STOP_GRAPH_S, escalate=1.0)
+            print(f"[mission] graph stopped ({time.monotonic() - t0:.1f} s)", flush=True)
 
 
-def _run(args: argparse.Namespace, out: Path) -> int:
+class MissionWatch:
+    """Whether the mission node that took the goal is still there.
+
+    With a graph this command started, its supervisor knows at once (the process exited or
+    was respawned: another pid); with ``--no-graph``, the action server stays unseen for
+    ``SERVER_GONE_S`` (discovery drops a dead node within the graph profile's 4 s lease).
+    """
+
+    def __init__(self, client, supervisor=None) -> None:
+        self.client = client
+        self.supervisor = supervisor
+        self.label = ""
+        if supervisor is not None:
+            self.label = next(
+                (p.label for p in supervisor.processes.values() if p.spec.executable == "mission_node"), ""
+            )
+        self.pid = self._pid()
+        self._unseen_since: float | None = None
+
+    def _pid(self) -> int | None:
+        if not self.label:
+            return None
+        proc = self.supervisor.processes[self.label]
+        return proc.pid if proc.alive() else None
+
+    def rearm(self) -> None:
+        self.pid, self._unseen_since = self._pid(), None
+
+    def died(self) -> bool:
+        if self.label:
+            return self._pid() != self.pid
+        if self.client.server_is_ready():
+            self._unseen_since = None
+            return False
+        now = time.monotonic()
+        self._unseen_since = self._unseen_since or now
+        return now - self._unseen_since >= SERVER_GONE_S
+
+
+def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> int:
+    import signal
+
     import rclpy
     from rclpy.action import ActionClient
     from rclpy.executors import MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from scoop_msgs.action import CollectSample
     from scoop_msgs.msg import ScoopOutcome
     from scoop_msgs.srv import CaptureObservation, ResetTerrain
     from scoop_planner.conversions import observation_arrays
 
-    rclpy.init()
+    interrupted = threading.Event()  # Ctrl-C / SIGTERM: cancel the mission, wait for it, stop the graph
+
+    def on_signal(signum, _frame) -> None:
+        if not interrupted.is_set():
+            print(f"\n[mission] {signal.Signals(signum).name}: cancelling the mission", flush=True)
+        interrupted.set()
+
+    old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # ours: rclpy's would kill the spin thread
     node = rclpy.create_node("scoop_mission_cli")
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(node)
@@ -189,12 +323,16 @@ def _run(args: argparse.Namespace, out: Path) -> int:
     def call(srv_type, name, request, timeout=60.0):
         client = node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=60.0):
-            raise RuntimeError(f"service {name} did not appear within 60 s")
+            raise RuntimeError(f"service {name} did not appear within 60 s in ROS_DOMAIN_ID={domain}")
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise RuntimeError(f"{name} gave no answer within {timeout} s")
+        end = time.monotonic() + timeout
+        while not done.wait(0.1):
+            if interrupted.is_set():
+                raise RuntimeError(f"interrupted while waiting for {name}")
+            if time.monotonic() > end:
+                raise RuntimeError(f"{name} gave no answer within {timeout} s")
         return future.result()
 
     try:
@@ -233,7 +371,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
         if not client.wait_for_server(timeout_sec=60.0):
-            print("[mission] /scoop_mission/collect_sample did not appear within 60 s")
+            print(
+                f"[mission] /scoop_mission/collect_sample did not appear within 60 s in ROS_DOMAIN_ID={domain}"
+            )
             return 1
         goal = CollectSample.Goal(
             threshold_volume=args.threshold, max_attempts=args.budget, policy=args.policy, gamma=args.gamma,
@@ -243,20 +383,39 @@ def _run(args: argparse.Namespace, out: Path) -> int:
             f"[mission] goal: B = {args.threshold * 1e6:.1f} cm^3 within {args.budget} attempts, policy {args.policy}"
         )
         t_goal = time.monotonic()
-        sent = client.send_goal_async(goal)
-        deadline = time.monotonic() + 60.0
-        while not sent.done() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if not sent.done() or not sent.result().accepted:
+        watch = MissionWatch(client, supervisor)
+        handle = _send_goal(client, goal, interrupted)
+        if handle is None:
             print("[mission] the goal was not accepted")
             return 1
-        result_future = sent.result().get_result_async()
+        result_future = handle.get_result_async()
         deadline = time.monotonic() + args.timeout
-        while not result_future.done() and time.monotonic() < deadline:
+        while not result_future.done():
             time.sleep(0.1)
-        if not result_future.done():
-            print(f"[mission] no result within {args.timeout} s")
-            return 1
+            if interrupted.is_set():
+                return _cancel(handle, result_future, args.mission_id, "Ctrl-C")
+            if time.monotonic() > deadline:
+                _cancel(handle, result_future, args.mission_id, f"no result within {args.timeout:g} s")
+                return 1
+            if supervisor is not None and supervisor.ended_by:
+                print(
+                    f"[mission] {supervisor.ended_by}: the graph is stopping; see {out / 'graph.log'}",
+                    flush=True,
+                )
+                return 1
+            if watch.died():
+                print(
+                    f"[mission] the mission node died; mission {args.mission_id} resumes from its record "
+                    "when the node is back",
+                    flush=True,
+                )
+                handle = _resend(client, goal, watch, interrupted)
+                if handle is None:
+                    print(
+                        f"[mission] mission {args.mission_id}: the mission node did not come back", flush=True
+                    )
+                    return 1
+                result_future = handle.get_result_async()
         r = result_future.result().result
         wall = time.monotonic() - t_goal
         time.sleep(0.3)
@@ -273,7 +432,8 @@ def _run(args: argparse.Namespace, out: Path) -> int:
             f"{res.composition}: {', '.join(res.materials)} | {args.policy}, B = {args.threshold * 1e6:.0f} cm$^3$ | "
             f"{'success' if r.success else MissionCode(r.error_code).name} after {r.attempts}"
         )
-        draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
+        if r.error_code != MissionCode.INVALID_GOAL:  # a refused goal scooped nothing to draw
+            draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
         summary = {
             "terrain": {"id": res.terrain_id, "composition": res.composition, "materials": list(res.materials)},
             "goal": {"threshold_volume": args.threshold, "budget": args.budget, "policy": args.policy},
@@ -289,18 +449,68 @@ def _run(args: argparse.Namespace, out: Path) -> int:
                 for o in r.outcomes
             ],
         }  # fmt: skip
-        (out / "result.json").write_text(json.dumps(summary, indent=1))
-        print(f"[mission] figure {out / 'attempts.png'}; summary {out / 'result.json'}")
+        (out / "result.json").write_text(json.dumps(finite_or_none(summary), indent=1, allow_nan=False))
+        figure = f"figure {out / 'attempts.png'}; " if r.error_code != MissionCode.INVALID_GOAL else ""
+        print(f"[mission] {figure}summary {out / 'result.json'}")
         return 0 if r.success or r.error_code == MissionCode.BUDGET_EXHAUSTED else 1
     except (RuntimeError, KeyboardInterrupt) as err:
         print(f"[mission] stopped: {err}")
-        return 1
+        return 130 if interrupted.is_set() else 1
     finally:
         stop.set()
         spinner.join(timeout=5)
-        executor.shutdown()
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
+
+
+def _send_goal(client, goal, interrupted: threading.Event, timeout: float = 60.0):
+    """Send the goal; the accepted goal handle, or None (refused, no answer, interrupted)."""
+    sent = client.send_goal_async(goal)
+    end = time.monotonic() + timeout
+    while not sent.done() and time.monotonic() < end and not interrupted.is_set():
+        time.sleep(0.05)
+    if not sent.done() or sent.result() is None or not sent.result().accepted:
+        return None
+    return sent.result()
+
+
+def _resend(client, goal, watch: MissionWatch, interrupted: threading.Event):
+    """After the mission node died: wait for its respawn, send the same goal (it resumes)."""
+    end = time.monotonic() + RESPAWN_WAIT_S
+    while time.monotonic() < end and not interrupted.is_set():
+        if (watch.label and watch.supervisor.processes[watch.label].alive()) or not watch.label:
+            if client.wait_for_server(timeout_sec=1.0):
+                watch.rearm()
+                handle = _send_goal(client, goal, interrupted, timeout=5.0)
+                if handle is not None:
+                    return handle
+        time.sleep(0.2)
+    return None
+
+
+def _cancel(handle, result_future, mission_id: str, why: str) -> int:
+    """Cancel the mission and wait (CANCEL_WAIT_S) for its result; exit status 130."""
+    t0 = time.monotonic()
+    handle.cancel_goal_async()
+    while not result_future.done() and time.monotonic() - t0 < CANCEL_WAIT_S:
+        time.sleep(0.05)
+    if result_future.done():
+        r = result_future.result().result
+        print(
+            f"[mission] {why}: mission {mission_id} ended {MissionCode(r.error_code).name} after "
+            f"{r.attempts} attempts ({time.monotonic() - t0:.1f} s); record {r.record_path}",
+            flush=True,
+        )
+    else:
+        print(
+            f"[mission] {why}: mission {mission_id} sent no result within {CANCEL_WAIT_S:g} s of the cancel; "
+            "its record holds every finished attempt",
+            flush=True,
+        )
+    return 130
 
 
 if __name__ == "__main__":

@@ -14,9 +14,7 @@ messages and wires the ROS ports (scoop_planner.mission_ports).
 
 from __future__ import annotations
 
-import secrets
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +26,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from scoop_model.cli_args import non_finite_parameter
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
@@ -36,7 +35,15 @@ from scoop_planner.decision import POLICIES, policy_spec
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import Attempt, Mission, MissionCode, MissionResult, validate_goal
 from scoop_planner.mission_ports import PortConfig, RosPorts
-from scoop_planner.mission_record import MissionRecordWriter, read_record, record_path, validate_mission_id
+from scoop_planner.mission_record import (
+    MissionRecordWriter,
+    new_mission_id,
+    parameter_changes,
+    parameter_header,
+    read_record,
+    record_path,
+    validate_mission_id,
+)
 
 OUTCOMES_TOPIC = "/scoop/outcomes"
 _DEFAULT_PORTS = PortConfig()
@@ -151,6 +158,16 @@ class MissionNode(Node):
             _describe("ExecuteScoop tracking limit, m; 0 = default", 0.0, 1.0),
         )
 
+    def _parameter_values(self) -> dict:
+        """Every parameter of this node (name -> value), as the record's header keeps them."""
+        return {
+            name: list(p.value)
+            if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist")
+            else p.value
+            for name, p in self._parameters.items()
+            if name != "use_sim_time"
+        }
+
     def _value(self, name: str, overrides: dict | None = None):
         if overrides and name in overrides:
             return overrides[name]
@@ -178,6 +195,8 @@ class MissionNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         overrides = {p.name: p.value for p in params}
+        if why := non_finite_parameter(overrides):
+            return SetParametersResult(successful=False, reason=why)
         try:
             if any(k.startswith(("grid.", "tray.")) for k in overrides):
                 self._grid(overrides)
@@ -238,7 +257,7 @@ class MissionNode(Node):
     def _run_mission(self, goal_handle) -> CollectSample.Result:
         g = goal_handle.request
         log = self.get_logger()
-        mission_id = g.mission_id.strip() or time.strftime("mission-%Y%m%d-%H%M%S-") + secrets.token_hex(3)
+        mission_id = g.mission_id.strip() or new_mission_id()
         try:
             validate_mission_id(mission_id)
             policy = g.policy.strip() or str(self.get_parameter("default_policy").value)
@@ -254,9 +273,19 @@ class MissionNode(Node):
         patches: dict[int, np.ndarray] = {}
         if path.exists():
             try:
-                rec = read_record(path)
+                rec = read_record(path, mission_id)
             except PlannerError as err:
+                log.error(f"mission {mission_id}: {err}")
                 return self._fail(goal_handle, MissionCode.RECORD_FAILED, str(err), mission_id)
+            changes = parameter_changes(rec.metadata, self._parameter_values())
+            if changes:
+                return self._fail(
+                    goal_handle,
+                    MissionCode.RECORD_FAILED,
+                    f"mission {mission_id} was recorded with other parameters ({'; '.join(changes)}); "
+                    "resume it with the recorded ones or give a new mission_id",
+                    mission_id,
+                )
             recorded_b = rec.metadata.get("threshold_volume")
             if recorded_b is not None and abs(float(recorded_b) - goal.threshold_volume) > 1e-12:
                 return self._fail(
@@ -280,6 +309,7 @@ class MissionNode(Node):
                     "policy": goal.policy,
                     "gamma": repr(goal.gamma),
                     "max_attempts": str(goal.max_attempts),
+                    **parameter_header(self._parameter_values()),
                 },
             )
         except PlannerError as err:

@@ -53,6 +53,7 @@ from scoop_planner.scoop_path import PHASE_NAMES
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 _PLAN_CODES = {1: "UNREACHABLE", 2: "JOINT_LIMIT", 3: "COLLISION", 4: "INVALID_REQUEST", 5: "DISCONTINUOUS"}
+BUSY_BACKOFF = (0.2, 3.0)  # s, first and longest wait before asking a busy server again
 _EXEC_SCOOPED = {ExecuteScoop.Result.FORCE_LIMIT, ExecuteScoop.Result.TRACKING_ERROR}
 
 
@@ -79,6 +80,57 @@ class PortConfig:
     max_force: float = 0.0  # N, ExecuteScoop limit; 0 = the driver's default
     max_tracking_error: float = 0.0  # m; 0 = the driver's default
     screen: bool = True  # screen actions with the local planner core before planning requests
+
+
+SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~4 s) is gone
+
+
+class _ServerGone(Exception):
+    """The server of a pending call died (internal: turned into a StageError naming it)."""
+
+
+def _unseen(is_ready: Callable[[], bool], name: str) -> Callable[[], str]:
+    """A ``gone`` probe: why the server ``name`` is dead, once ``is_ready()`` is False for SERVER_GONE_S."""
+    since: list[float] = []
+
+    def gone() -> str:
+        if is_ready():
+            since.clear()
+            return ""
+        since.append(since[0] if since else time.monotonic())
+        unseen = time.monotonic() - since[0]
+        return (
+            f"the node serving {name} is gone (unseen for {unseen:.1f} s)" if unseen >= SERVER_GONE_S else ""
+        )
+
+    return gone
+
+
+def retry_while_busy(
+    attempt: Callable[[float], Any],
+    is_busy: Callable[[Any], bool],
+    timeout: float,
+    stop: threading.Event,
+    gave_up: Callable[[Any], StageError],
+    backoff: tuple[float, float] = BUSY_BACKOFF,
+) -> Any:
+    """``attempt(seconds_left)`` until its answer is not busy, waiting with exponential backoff.
+
+    The first wait is ``backoff[0]`` s, each next one doubles, up to ``backoff[1]`` s; the whole
+    exchange ends within ``timeout`` s: the last busy answer becomes ``gave_up(answer)``, raised.
+    StageError(CANCELED) as soon as ``stop`` is set.
+    """
+    end = time.monotonic() + timeout
+    delay = backoff[0]
+    while True:
+        answer = attempt(max(0.1, end - time.monotonic()))
+        if not is_busy(answer):
+            return answer
+        if time.monotonic() + delay >= end:
+            raise gave_up(answer)
+        if stop.wait(delay):
+            raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+        delay = min(2 * delay, backoff[1])
 
 
 class RosPorts:
@@ -113,14 +165,17 @@ class RosPorts:
         self._joints = msg
 
     # -- waiting ------------------------------------------------------------------------------
-    def _wait(self, future, timeout: float) -> bool:
-        """Wait for a future; StageError(CANCELED) as soon as the node shuts down."""
+    def _wait(self, future, timeout: float, gone: Callable[[], str] | None = None) -> bool:
+        """Wait for a future; False after ``timeout``. StageError(CANCELED) as soon as the node
+        shuts down; ``gone()`` (polled) returns why the server is dead, or "" while it lives."""
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         end = time.monotonic() + timeout
         while not done.wait(min(0.1, max(0.0, end - time.monotonic()))):
             if self.stop.is_set():
                 raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+            if gone is not None and (why := gone()):
+                raise _ServerGone(why)
             if time.monotonic() >= end:
                 return False
         return True
@@ -129,12 +184,29 @@ class RosPorts:
         if not client.wait_for_service(timeout_sec=self.config.wait_for_server):
             raise StageError(code, f"{what}: service {client.srv_name} is not available")
         future = client.call_async(request)
-        if not self._wait(future, timeout):
+        try:
+            answered = self._wait(future, timeout, _unseen(client.service_is_ready, client.srv_name))
+        except _ServerGone as gone:
+            client.remove_pending_request(future)
+            raise StageError(code, f"{what}: {gone}") from None
+        if not answered:
             client.remove_pending_request(future)
             raise StageError(code, f"{what}: {client.srv_name} gave no answer within {timeout:g} s")
         if future.exception() is not None:
             raise StageError(code, f"{what}: {client.srv_name} failed: {future.exception()}")
         return future.result()
+
+    def _call_unless_busy(self, client, request, timeout: float, code: MissionCode, what: str, busy: int):
+        """``_call``, asked again with backoff (``retry_while_busy``) while the server answers ``busy``."""
+        return retry_while_busy(
+            lambda left: self._call(client, request, left, code, what),
+            lambda res: res.error_code == busy,
+            timeout,
+            self.stop,
+            lambda res: StageError(
+                code, f"{what}: {client.srv_name} stayed busy for {timeout:g} s: {res.error_msg}"
+            ),
+        )
 
     # -- ports --------------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -202,7 +274,14 @@ class RosPorts:
             req.support_depth = float64_array(support.depth)
             req.support_stiffness = support.stiffness.astype(np.uint8).tobytes()
             req.support_volume = float64_array(support.volume)
-        res = self._call(self._score, req, self.config.score_timeout, MissionCode.SCORING_FAILED, "scoring")
+        res = self._call_unless_busy(
+            self._score,
+            req,
+            self.config.score_timeout,
+            MissionCode.SCORING_FAILED,
+            "scoring",
+            ScoreActions.Response.BUSY,
+        )
         if res.error_code != ScoreActions.Response.SUCCESS:
             raise StageError(
                 MissionCode.SCORING_FAILED, f"scoring failed ({res.error_code}): {res.error_msg}"
@@ -300,16 +379,41 @@ class RosPorts:
         def on_feedback(msg) -> None:
             phases[0] = max(phases[0], int(msg.feedback.phase))
 
+        # Not a feedback heartbeat: the driver sends none while it sets the controller's
+        # stiffness or waits for its state, which takes seconds on a loaded machine. Nor only
+        # "is a server there": a respawned driver serves again within seconds, but the goal
+        # died with the old one. The goal's server is the process whose feedback publisher
+        # took it; once that endpoint leaves the graph, the goal is gone.
+        feedback_topic = f"{cfg.execute}/_action/feedback"
+
+        def endpoints() -> set[bytes]:
+            return {bytes(i.endpoint_gid) for i in self.node.get_publishers_info_by_topic(feedback_topic)}
+
+        unseen = _unseen(self._execute.server_is_ready, f"{cfg.execute} (the arm driver)")
+
         sent = self._execute.send_goal_async(goal, feedback_callback=on_feedback)
-        if not self._wait(sent, 10.0) or sent.result() is None:
-            return ExecutionReport(False, False, f"{cfg.execute} did not answer the goal within 10 s")
+        try:
+            if not self._wait(sent, 10.0, unseen) or sent.result() is None:
+                return ExecutionReport(False, False, f"{cfg.execute} did not answer the goal within 10 s")
+        except _ServerGone as why:
+            raise StageError(MissionCode.EXECUTION_FAILED, f"scoop not executed: {why}") from None
         handle = sent.result()
         if not handle.accepted:
             return ExecutionReport(False, False, f"{cfg.execute} rejected the scoop goal")
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False
-        while not self._wait(result_future, 0.2):
+        serving = endpoints()  # the driver that accepted the goal
+        goal_server = _unseen(
+            lambda: not serving or bool(serving & endpoints()), f"{cfg.execute} (the arm driver)"
+        )
+        while True:
+            try:
+                if self._wait(result_future, 0.2, goal_server):
+                    break
+            except _ServerGone as why:
+                handle.cancel_goal_async()  # if the driver is alive after all, it stops and retracts
+                raise StageError(MissionCode.EXECUTION_FAILED, f"scoop aborted: {why}") from None
             if not cancelled and self.should_cancel():
                 handle.cancel_goal_async()
                 cancelled = True
