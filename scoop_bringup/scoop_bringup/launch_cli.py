@@ -6,7 +6,6 @@ import argparse
 import os
 import sys
 
-from scoop_model.cli_args import int_in
 from scoop_bringup.errors import BringupError
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.supervisor import (
@@ -16,6 +15,7 @@ from scoop_bringup.supervisor import (
     graph_environment,
     main_loop,
 )
+from scoop_model.cli_args import int_in
 
 
 def resolve_graph(ref: str) -> str:

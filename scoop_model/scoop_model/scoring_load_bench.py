@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from scoop_model.cli_args import float_in, int_in
 from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_model.cli_args import float_in, int_in
 
 N_PATCHES = 1440  # distinct (x, y, yaw) starts of the mission's action grid
 PER_PATCH = 8  # 4 depths x 2 stiffnesses

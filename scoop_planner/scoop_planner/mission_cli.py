@@ -128,8 +128,8 @@ def mission_id_arg(text: str) -> str:
 
 def parser() -> argparse.ArgumentParser:
     """scoop_mission's flags; every value is checked here, before anything is started or written."""
-    from scoop_model.cli_args import float_in, int_in
     from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID
+    from scoop_model.cli_args import float_in, int_in
     from scoop_planner.decision import POLICIES
 
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
