@@ -219,7 +219,9 @@ def deep_mean(model: LoadedModel, task: Task, feats: torch.Tensor) -> np.ndarray
 
 
 def kernel_latent(model: LoadedModel, task: Task, feats: torch.Tensor) -> np.ndarray | None:
-    """(N, L) the deep kernel's inputs scaled by its lengthscale; None for a model without a kernel."""
+    """(G, N, L) the deep kernel's inputs scaled by its lengthscale, one group per fold kernel (G = 1
+    but for a fold-average model, whose kernel is the mean of its G fold kernels); None for a
+    model without a kernel."""
     module = model.module
     if not hasattr(module, "latent") or not hasattr(module, "gp"):
         return None
@@ -230,9 +232,10 @@ def kernel_latent(model: LoadedModel, task: Task, feats: torch.Tensor) -> np.nda
 
 
 def correlation(za: np.ndarray, zb: np.ndarray) -> np.ndarray:
-    """RBF correlation exp(-|a - b|^2 / 2) of (A, L) and (B, L) lengthscale-scaled inputs: (A, B)."""
-    d2 = (za * za).sum(-1)[:, None] - 2.0 * za @ zb.T + (zb * zb).sum(-1)[None, :]
-    return np.exp(-0.5 * np.clip(d2, 0.0, None))
+    """RBF correlation exp(-|a - b|^2 / 2) of (G, A, L) and (G, B, L) lengthscale-scaled inputs,
+    averaged over the G fold kernels: (A, B)."""
+    d2 = (za * za).sum(-1)[:, :, None] - 2.0 * za @ np.swapaxes(zb, -1, -2) + (zb * zb).sum(-1)[:, None, :]
+    return np.exp(-0.5 * np.clip(d2, 0.0, None)).mean(axis=0)
 
 
 def _mean_or_none(values: np.ndarray) -> float | None:
@@ -258,13 +261,13 @@ def kernel_report(
     # Across terrains: a seeded sample of labelled scoops (the kernel is only used within a
     # terrain at deployment, but this shows whether it separates materials at all).
     rng = np.random.default_rng(seed)
-    owner = np.concatenate([np.full(len(z), i) for i, z in enumerate(latents)])
-    z_all = np.concatenate(latents)
+    owner = np.concatenate([np.full(z.shape[1], i) for i, z in enumerate(latents)])
+    z_all = np.concatenate(latents, axis=1)
     lab_all = np.array([m if m is not None else "" for lab in labels for m in lab], dtype=object)
     keep = np.flatnonzero(lab_all != "")
     if len(keep) > MAX_PAIR_SCOOPS:
         keep = np.sort(rng.choice(keep, MAX_PAIR_SCOOPS, replace=False))
-    c = correlation(z_all[keep], z_all[keep])
+    c = correlation(z_all[:, keep], z_all[:, keep])
     other = owner[keep][:, None] != owner[keep][None, :]
     same = lab_all[keep][:, None] == lab_all[keep][None, :]
     sims, cos = np.concatenate(sim_all), np.concatenate(co_all)
