@@ -89,6 +89,11 @@ class _ServerGone(Exception):
     """The server of a pending call died (internal: turned into a StageError naming it)."""
 
 
+# s a live arm driver may take to accept or reject a goal (a loaded 2-core machine answered in
+# over 10 s after a burst of hostile goals); a dead one is noticed sooner, by discovery
+GOAL_ANSWER_TIMEOUT = 30.0
+
+
 def _unseen(is_ready: Callable[[], bool], name: str) -> Callable[[], str]:
     """A ``gone`` probe: why the server ``name`` is dead, once ``is_ready()`` is False for SERVER_GONE_S."""
     since: list[float] = []
@@ -393,8 +398,10 @@ class RosPorts:
 
         sent = self._execute.send_goal_async(goal, feedback_callback=on_feedback)
         try:
-            if not self._wait(sent, 10.0, unseen) or sent.result() is None:
-                return ExecutionReport(False, False, f"{cfg.execute} did not answer the goal within 10 s")
+            if not self._wait(sent, GOAL_ANSWER_TIMEOUT, unseen) or sent.result() is None:
+                return ExecutionReport(
+                    False, False, f"{cfg.execute} did not answer the goal within {GOAL_ANSWER_TIMEOUT:g} s"
+                )
         except _ServerGone as why:
             raise StageError(MissionCode.EXECUTION_FAILED, f"scoop not executed: {why}") from None
         handle = sent.result()

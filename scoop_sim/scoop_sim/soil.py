@@ -437,7 +437,10 @@ class SoilModel:
         if st.last_tip is not None:
             v_loc = R.T @ (p - st.last_tip) / dt
             speed = float(np.linalg.norm(v_loc))
-            clipped = clipped - np.where(yielding, 0.0, SOIL_DAMPING * v_loc)
+            # the damping of the elastic range is part of the soil's resistance: together they
+            # never exceed its strength (a bowl grazing a grain's top at speed is not held by
+            # 30 N s/m x its speed)
+            clipped = np.clip(clipped - np.where(yielding, 0.0, SOIL_DAMPING * v_loc), -caps_pos, caps_neg)
             # a blade held at its full strength but hardly moving is stalled (jamming)
             if yielding.any() and speed < 0.01 and float(np.linalg.norm(clipped)) > 5.0:
                 st.stall_time += dt
