@@ -251,7 +251,9 @@ class Terrain:
         self.inflow = np.ones(shape)
         self.grains = Grains.empty()
         self.grain_relief = np.zeros(shape)  # m the surface grains raised the height field when made
-        self._layer_ids: tuple[int, int] | None = None
+        # Layers: (mean top-layer thickness m, the top layer's side (ny, nx) bool, the surface
+        # (ny, nx) m the thickness is measured from); None for the other compositions
+        self._layers: tuple[float, np.ndarray, np.ndarray] | None = None
         self.tan_repose = np.zeros(shape)
         self.version = 0  # bumped on every change (renderers re-upload when it changes)
         self._tan_by_id = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NAMES])
@@ -318,7 +320,7 @@ class Terrain:
         )
         self.tan_repose[:] = np.minimum(self._tan_by_id[self.upper_a], self._tan_by_id[self.upper_b])
         self.relax(iterations=300)
-        self._layer_ids = None
+        self._layers = None
         if spec.composition == "layers":
             t = (
                 spec.layer_thickness
@@ -326,8 +328,7 @@ class Terrain:
                 else float(r_layout.uniform(0.02, 0.04))
             )
             self.lower[side0] = ids[1]
-            self._layer_thickness, self._side0, self._layer_top = t, side0, self.height.copy()
-            self._layer_ids = (ids[0], ids[1])
+            self._layers = (t, side0, self.height.copy())
         self.draw_hidden(seed)
         self.grains = Grains.generate(self, seed)
         before = self.height.copy()
@@ -352,13 +353,13 @@ class Terrain:
         self.jamming[:] = np.exp(0.35 * _smooth_field(r_jam, shape, HIDDEN_SIGMA))
         self.heap[:] = 0.5 + 0.5 * ndtr(_smooth_field(r_heap, shape, HIDDEN_SIGMA))
         self.inflow[:] = 0.85 + 0.3 * ndtr(_smooth_field(r_inflow, shape, HIDDEN_SIGMA))
-        if self._layer_ids is not None:
-            t = self._layer_thickness * np.exp(
+        if self._layers is not None:
+            mean_thickness, side0, top = self._layers
+            t = mean_thickness * np.exp(
                 LAYER_THICKNESS_VARIATION * _smooth_field(r_layer, shape, HIDDEN_SIGMA)
             )
-            side0 = self._side0
             self.interface[:] = 0.0
-            self.interface[side0] = np.maximum(self._layer_top[side0] - np.clip(t, 0.005, 0.15)[side0], 0.0)
+            self.interface[side0] = np.maximum(top[side0] - np.clip(t, 0.005, 0.15)[side0], 0.0)
 
     # ------------------------------------------------------------------ queries
     def surface_height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
