@@ -363,9 +363,17 @@ class ArmDriverNode(Node):
         def work() -> None:
             try:
                 with self._busy:
-                    done.set_result(self._run(goal_handle))
+                    result = self._run(goal_handle)
+                finish, value = done.set_result, result
             except BaseException as exc:  # reported by the awaiting action server
-                done.set_exception(exc)
+                finish, value = done.set_exception, exc
+            try:
+                finish(value)
+            except Exception:
+                # the node is shutting down (SIGINT mid-scoop): its executor is gone and nobody
+                # awaits the result; anything else is a defect and surfaces
+                if rclpy.ok(context=self.context):
+                    raise
 
         threading.Thread(target=work, name="execute_scoop", daemon=True).start()
         return await done
