@@ -178,6 +178,11 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
     goal = CollectSample.Goal(
         threshold_volume=1.0, max_attempts=1, policy="vol-max", gamma=-1.0, mission_id="after"
     )
-    res = get_result(send_goal(client, goal, timeout=30), timeout=600).result
+    handle = send_goal(client, goal, timeout=30, resend=2)  # same mission_id: a duplicate resumes it
+    deadline = time.monotonic() + 120
+    while not handle.accepted and time.monotonic() < deadline:  # a goal whose answer was lost still runs
+        time.sleep(2.0)
+        handle = send_goal(client, goal, timeout=30, resend=2)
+    res = get_result(handle, timeout=600).result
     assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED and res.attempts == 1, res.error_msg
     assert all(g.alive(name) for name in g.names)

@@ -211,9 +211,24 @@ def call(client, request, timeout: float = 30.0):
     return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
 
 
-def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None):
-    """Send an action goal and return its (accepted or rejected) goal handle."""
-    return wait_future(client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal")
+def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None, resend: int = 0):
+    """Send an action goal and return its (accepted or rejected) goal handle.
+
+    ``resend``: how many times a goal left unanswered for ``timeout`` s is sent again (as a new
+    goal) before TimeoutError. DDS drops a service answer sent before the server has matched a
+    new client's reader, which on a loaded machine can take longer than the server waits; the
+    hostile-input suite measured 1 of 60 goals lost so. Resend only goals that are safe to
+    receive twice (a mission goal with its mission_id resumes its record)."""
+    for attempt in range(resend + 1):
+        try:
+            return wait_future(
+                client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal"
+            )
+        except TimeoutError:
+            if attempt == resend:
+                raise
+            print(f"[testing] goal to {client._action_name} unanswered within {timeout} s; sending it again")
+    raise AssertionError("unreachable")
 
 
 def get_result(goal_handle, timeout: float = 60.0):

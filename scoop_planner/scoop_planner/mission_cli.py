@@ -33,6 +33,7 @@ CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's 
 STOP_GRAPH_S = 3.0  # ... then this long for the graph's nodes to end on SIGINT (then SIGTERM/SIGKILL)
 SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node died
 RESPAWN_WAIT_S = 60.0  # wait this long for a respawned mission node to serve again
+GOAL_ANSWER_S = 15.0  # a goal unanswered this long is sent again (same mission_id)
 
 
 def default_model_exists() -> bool:
@@ -467,14 +468,34 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
 
 
 def _send_goal(client, goal, interrupted: threading.Event, timeout: float = 60.0):
-    """Send the goal; the accepted goal handle, or None (refused, no answer, interrupted)."""
-    sent = client.send_goal_async(goal)
+    """Send the goal; the accepted goal handle, or None (refused, no answer, interrupted).
+
+    A goal left unanswered for GOAL_ANSWER_S is sent again: DDS drops an answer sent before the
+    server has matched this new client, which a loaded machine can delay past the server's wait.
+    The goal names its mission_id, so a second copy resumes the same record; one refused after a
+    lost answer (the first copy is running) is sent again until ``timeout``."""
     end = time.monotonic() + timeout
-    while not sent.done() and time.monotonic() < end and not interrupted.is_set():
-        time.sleep(0.05)
-    if not sent.done() or sent.result() is None or not sent.result().accepted:
-        return None
-    return sent.result()
+    lost = False
+    while time.monotonic() < end and not interrupted.is_set():
+        sent = client.send_goal_async(goal)
+        answer_by = min(end, time.monotonic() + GOAL_ANSWER_S)
+        while not sent.done() and time.monotonic() < answer_by and not interrupted.is_set():
+            time.sleep(0.05)
+        if not sent.done():
+            if not interrupted.is_set() and time.monotonic() < end:
+                print(
+                    f"[mission] no answer to the goal within {GOAL_ANSWER_S:g} s; sending it again",
+                    flush=True,
+                )
+            lost = True
+            continue
+        handle = sent.result()
+        if handle is not None and handle.accepted:
+            return handle
+        if not lost:
+            return None
+        time.sleep(1.0)
+    return None
 
 
 def _resend(client, goal, watch: MissionWatch, interrupted: threading.Event):

@@ -68,3 +68,49 @@ def test_result_json_has_no_nan():
 
     text = json.dumps(finite_or_none({"a": [math.nan, 1.0, {"b": math.inf}]}), allow_nan=False)
     assert json.loads(text) == {"a": [None, 1.0, {"b": None}]}
+
+
+class _Future:
+    def __init__(self, handle=None, answered: bool = True) -> None:
+        self._handle, self._answered = handle, answered
+
+    def done(self) -> bool:
+        return self._answered
+
+    def result(self):
+        return self._handle
+
+
+class _Handle:
+    def __init__(self, accepted: bool) -> None:
+        self.accepted = accepted
+
+
+class _Client:
+    """An action client whose goal answers come from a script: None = lost, else accepted?"""
+
+    def __init__(self, answers: list) -> None:
+        self.answers, self.sent = list(answers), 0
+
+    def send_goal_async(self, _goal):
+        self.sent += 1
+        a = self.answers.pop(0)
+        return _Future(None, False) if a is None else _Future(_Handle(a))
+
+
+def test_a_goal_whose_answer_is_lost_is_sent_again(monkeypatch, capsys):
+    import threading
+
+    monkeypatch.setattr(mission_cli, "GOAL_ANSWER_S", 0.1)
+    never = threading.Event()
+    lost_then_accepted = _Client([None, True])
+    assert mission_cli._send_goal(lost_then_accepted, object(), never, timeout=5.0).accepted
+    assert lost_then_accepted.sent == 2 and "sending it again" in capsys.readouterr().out
+    # Refused after a lost answer: the lost copy is running; sent again until accepted.
+    refused_while_running = _Client([None, False, True])
+    assert mission_cli._send_goal(refused_while_running, object(), never, timeout=5.0).accepted
+    # Refused at the first answer: refused, not sent again.
+    refused = _Client([False, True])
+    assert mission_cli._send_goal(refused, object(), never, timeout=5.0) is None and refused.sent == 1
+    # Never answered: None once the timeout is spent.
+    assert mission_cli._send_goal(_Client([None] * 50), object(), never, timeout=0.35) is None
