@@ -58,6 +58,7 @@ from scoop_model.model_io import LoadedModel, load_model
 from scoop_model.tasks import Task
 
 CALIBRATION_SHOTS = (0, 1, 3, 5, 10)
+ORACLE_POLICIES = ("material-oracle", "material-oracle (mean)", "spatial-oracle", "spatial-oracle (mean)")
 RANK_SHOTS = (0, 1, 3, 5, 10)
 SIMILARITY_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0 + 1e-9)
 MAX_PAIR_SCOOPS = 2000  # scoops used for the across-terrain kernel pairs (memory ~ n^2)
@@ -367,13 +368,13 @@ def fit_report(
     return out
 
 
-def trial(predictor, task: Task) -> tuple[int, dict[str, int | None]]:
-    """Table II attempts of one predictor on one task and the rank (1 = best) of the best
-    B-reaching action before each of the ``RANK_SHOTS`` scoops (None where the trial ended)."""
+def trial(predictor, task: Task, gamma: float = GAMMA) -> tuple[int, dict[str, int | None]]:
+    """Table II attempts of one predictor on one task (UCB weight ``gamma``) and the rank (1 = best)
+    of the best B-reaching action before each of the ``RANK_SHOTS`` scoops (None where the trial ended)."""
     threshold = deployment_threshold(task)
     ranks: dict[str, int | None] = {str(k): None for k in RANK_SHOTS}
     steps = 0
-    for step, (cand, acq, _pick) in enumerate(deployment_steps(predictor, task, GAMMA)):
+    for step, (cand, acq, _pick) in enumerate(deployment_steps(predictor, task, gamma)):
         steps += 1
         if str(step) in ranks:
             order = cand[np.argsort(-acq, kind="stable")]
@@ -450,7 +451,7 @@ def headroom(
         out["spatial_oracle_fit"] = {}
     policies: dict[str, list] = {"greedy": [], "model": []}
     if not missing:
-        policies.update({"material-oracle": [], "spatial-oracle": []})
+        policies.update({name: [] for name in ORACLE_POLICIES})
     for i in deploy:
         t, f, m = tasks[i], feats[i], means[i]
         n = len(t)
@@ -468,6 +469,9 @@ def headroom(
         for name, predictor in runs.items():
             attempts, ranks = trial(predictor, t)
             policies[name].append({"terrain": t.name, "attempts": attempts, "ranks": ranks})
+            if name.endswith("-oracle"):  # the same posterior, picked greedily on its mean
+                attempts, ranks = trial(predictor, t, gamma=0.0)
+                policies[f"{name} (mean)"].append({"terrain": t.name, "attempts": attempts, "ranks": ranks})
     greedy_avg = float(np.mean([r["attempts"] for r in policies["greedy"]])) if deploy else float("nan")
     for name, rows in policies.items():
         att = [r["attempts"] for r in rows]
@@ -535,7 +539,8 @@ def text_report(report: dict) -> str:
     h = report["headroom"]
     lines += [
         "",
-        f"Headroom: Table II attempts on {len(h['terrains'])} terrains (UCB gamma {GAMMA:g}; greedy on the deep mean)",
+        f"Headroom: Table II attempts on {len(h['terrains'])} terrains (UCB gamma {GAMMA:g}; greedy on the deep mean; "
+        "(mean): the oracle's posterior mean, gamma 0)",
         "  policy            avg   max  vs greedy  median rank of best B-reaching action after "
         + "/".join(str(k) for k in RANK_SHOTS)
         + " scoops",

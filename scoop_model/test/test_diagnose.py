@@ -109,9 +109,10 @@ def test_report_on_a_synthetic_database_where_residuals_follow_the_material(
     report = json.loads(out.read_text())
     assert "Headroom" in printed and "material-oracle" in printed
     policies = report["headroom"]["policies"]
-    assert set(policies) == {"greedy", "model", "material-oracle", "spatial-oracle"}
-    # The deep mean is wrong per material here, so knowing the material must pay.
+    assert set(policies) == {"greedy", "model", *diagnose.ORACLE_POLICIES}
+    # The deep mean is wrong per material here, so knowing the material must pay, by UCB or greedily.
     assert policies["material-oracle"]["avg_attempts"] < policies["greedy"]["avg_attempts"]
+    assert policies["material-oracle (mean)"]["avg_attempts"] < policies["greedy"]["avg_attempts"]
     tasks = load_tasks(database / "test.parquet", synthetic.SPEC)
     deployed = [t for t in tasks if not evaluate.deployment_excluded(t)]
     m = load_model(model_path)
