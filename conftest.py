@@ -19,6 +19,7 @@ import pytest
 pytest_plugins = ["scoop_bringup.testing"]
 
 for _name in (
+    "scoop_description",
     "scoop_perception",
     "scoop_model",
     "scoop_planner",

@@ -1,60 +1,87 @@
-"""Every package's pure-core defaults describe the same work cell as cell.yaml.
+"""Every package reads the work cell and the UR5e model from scoop_description, the one source.
 
 cell.yaml is what the nodes get as parameters; the pure cores (used without ROS by the
-simulator's data collection, the dataset loader, the planner's tests) carry the same
-numbers as defaults. If one drifts, simulated data and deployment disagree silently.
+simulator's data collection, the dataset loader, the planner's tests) read the same file
+through scoop_description's loader. If a package carried its own copy, simulated data and
+deployment could disagree silently.
 """
 
 from __future__ import annotations
 
 import pathlib
+import re
 
 import numpy as np
-import pytest
 import yaml
 
-CELL_YAML = pathlib.Path(__file__).resolve().parents[1] / "scoop_bringup" / "config" / "cell.yaml"
-CELL = yaml.safe_load(CELL_YAML.read_text())["/**"]["ros__parameters"]
+from scoop_description import CELL, UR5E, load_cell, load_ur5e
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CELL_YAML = ROOT / "scoop_description" / "config" / "cell.yaml"
+PARAMS = yaml.safe_load(CELL_YAML.read_text())["/**"]["ros__parameters"]
 
 
-def test_simulator_defaults_match_cell_yaml():
+def test_the_installed_description_is_the_source_file():
+    assert load_cell(CELL_YAML) == CELL
+    assert load_ur5e(ROOT / "scoop_description" / "config" / "ur5e.yaml") == UR5E
+    assert CELL.tray_size == tuple(PARAMS["tray.size"])
+    assert CELL.T_flange_tip == tuple(PARAMS["cell.T_flange_tip"])
+
+
+def test_simulator_uses_the_description():
+    from scoop_sim import robot
     from scoop_sim.cell import CELL as sim
 
-    assert np.allclose(sim.tray_size, CELL["tray.size"])
-    assert np.allclose(sim.T_tray_base, CELL["cell.T_tray_base"])
-    assert np.allclose(sim.T_tray_camera, CELL["cell.T_tray_camera"])
-    assert np.allclose(sim.T_flange_tip, CELL["cell.T_flange_tip"])
-    assert np.allclose(sim.T_tray_measure, CELL["cell.T_tray_measure"])
-    assert sim.scoop_width == pytest.approx(CELL["scoop.width"])
-    assert (sim.camera_width, sim.camera_height) == (CELL["camera.width"], CELL["camera.height"])
-    assert np.allclose(
-        [sim.camera_fx, sim.camera_fy, sim.camera_cx, sim.camera_cy],
-        [CELL["camera.fx"], CELL["camera.fy"], CELL["camera.cx"], CELL["camera.cy"]],
-    )
+    assert sim is CELL
+    assert (robot.UR5E_A, robot.UR5E_D, robot.UR5E_ALPHA) == (UR5E.dh_a, UR5E.dh_d, UR5E.dh_alpha)
+    assert robot.JOINT_NAMES == UR5E.joint_names
+    assert robot.JOINT_LIMITS == tuple(zip(UR5E.joint_lower, UR5E.joint_upper, strict=True))
 
 
-def test_perception_defaults_match_cell_yaml():
+def test_perception_defaults_are_the_description():
     from scoop_perception import cell
 
-    assert np.allclose(cell.TRAY_SIZE, CELL["tray.size"])
-    assert np.allclose(cell.T_TRAY_CAMERA_POSE, CELL["cell.T_tray_camera"])
-    assert np.allclose(cell.T_TRAY_MEASURE_POSE, CELL["cell.T_tray_measure"])
-    assert cell.SCOOP_WIDTH == pytest.approx(CELL["scoop.width"])
-    assert (cell.CAMERA_WIDTH, cell.CAMERA_HEIGHT) == (CELL["camera.width"], CELL["camera.height"])
-    assert np.allclose(
-        [cell.CAMERA_FX, cell.CAMERA_FY, cell.CAMERA_CX, cell.CAMERA_CY],
-        [CELL["camera.fx"], CELL["camera.fy"], CELL["camera.cx"], CELL["camera.cy"]],
+    assert cell.TRAY_SIZE == CELL.tray_size
+    assert cell.T_TRAY_CAMERA_POSE == CELL.T_tray_camera
+    assert cell.T_TRAY_MEASURE_POSE == CELL.T_tray_measure
+    assert cell.SCOOP_WIDTH == CELL.scoop_width
+    assert (cell.CAMERA_WIDTH, cell.CAMERA_HEIGHT) == (CELL.camera_width, CELL.camera_height)
+    np.testing.assert_array_equal(cell.K_cell(), CELL.intrinsics())
+
+
+def test_planner_defaults_are_the_description():
+    from scoop_planner import ur5e_kinematics as kin
+    from scoop_planner.action_grid import SCOOP_WIDTH
+    from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE
+
+    assert DEFAULT_POSES == {
+        "T_tray_base": list(CELL.T_tray_base),
+        "T_flange_tip": list(CELL.T_flange_tip),
+        "T_tray_measure": list(CELL.T_tray_measure),
+    }
+    assert DEFAULT_TRAY_SIZE == CELL.tray_size
+    assert DEFAULT_SCOOP_WIDTH == SCOOP_WIDTH == CELL.scoop_width
+    assert (kin.DH_A, kin.DH_D, kin.DH_ALPHA) == (UR5E.dh_a, UR5E.dh_d, UR5E.dh_alpha)
+    assert (kin.DEFAULT_LOWER, kin.DEFAULT_UPPER, kin.JOINT_NAMES) == (
+        UR5E.joint_lower,
+        UR5E.joint_upper,
+        UR5E.joint_names,
     )
 
 
-def test_planner_defaults_match_cell_yaml():
-    from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE
-
-    assert np.allclose(DEFAULT_POSES["T_tray_base"], CELL["cell.T_tray_base"])
-    assert np.allclose(DEFAULT_POSES["T_flange_tip"], CELL["cell.T_flange_tip"])
-    assert np.allclose(DEFAULT_POSES["T_tray_measure"], CELL["cell.T_tray_measure"])
-    assert np.allclose(DEFAULT_TRAY_SIZE, CELL["tray.size"])
-    assert DEFAULT_SCOOP_WIDTH == pytest.approx(CELL["scoop.width"])
+def test_the_dh_numbers_appear_in_one_source_file():
+    """The UR5e's DH lengths (d1, a2, a3, d4, d5, d6) are written only in ur5e.yaml."""
+    numbers = [f"{v:g}" for v in (UR5E.dh_d[0], UR5E.dh_a[1], UR5E.dh_a[2], *UR5E.dh_d[3:])]
+    pattern = re.compile(r"(?<![\d.])-?(" + "|".join(re.escape(n.lstrip("-")) for n in numbers) + r")(?!\d)")
+    found = set()
+    for path in ROOT.glob("scoop_*/**/*"):
+        if path.suffix not in {".py", ".yaml", ".xml", ".urdf", ".xacro", ".json"} or not path.is_file():
+            continue
+        if {"build", "install", "log", "results", "models"} & set(path.relative_to(ROOT).parts):
+            continue
+        if pattern.search(path.read_text(errors="replace")):
+            found.add(str(path.relative_to(ROOT)))
+    assert found == {"scoop_description/config/ur5e.yaml"}
 
 
 def test_pose_conventions_agree_across_packages():

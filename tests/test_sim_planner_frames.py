@@ -29,7 +29,7 @@ from scoop_planner.cell_geometry import CellGeometry
 from scoop_planner.rigid_transforms import rotation_angle
 from scoop_planner.ur5e_kinematics import DEFAULT_LOWER, DEFAULT_UPPER, JOINT_NAMES, UR5eKinematics
 
-CELL_YAML = pathlib.Path(__file__).resolve().parents[1] / "scoop_bringup" / "config" / "cell.yaml"
+CELL_YAML = pathlib.Path(__file__).resolve().parents[1] / "scoop_description" / "config" / "cell.yaml"
 PARAMS = yaml.safe_load(CELL_YAML.read_text())["/**"]["ros__parameters"]
 TOL_M = 1e-6
 TOL_RAD = 1e-6

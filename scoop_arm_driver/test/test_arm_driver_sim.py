@@ -37,7 +37,7 @@ from scoop_planner.rigid_transforms import matrix_from_pose7, rotation_angle
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 R = ExecuteScoop.Result
 STIFF = [f"stiffness.{k}_{a}" for k in ("trans", "rot") for a in "xyz"]
-CELL_YAML = pathlib.Path(__file__).resolve().parents[2] / "scoop_bringup" / "config" / "cell.yaml"
+CELL_YAML = pathlib.Path(__file__).resolve().parents[2] / "scoop_description" / "config" / "cell.yaml"
 _P = yaml.safe_load(CELL_YAML.read_text())["/**"]["ros__parameters"]
 CELL = CellGeometry.from_pose_vectors(
     _P["cell.T_tray_base"],
@@ -61,7 +61,7 @@ def _start(graph, ros_node):
                 "executable": "sim_node",
                 "name": "scoop_sim",
                 "parameters": [
-                    "package://scoop_bringup/config/cell.yaml",
+                    "package://scoop_description/config/cell.yaml",
                     "package://scoop_sim/config/sim.yaml",
                     {"camera_rate": 0.0},
                 ],
@@ -71,14 +71,17 @@ def _start(graph, ros_node):
                 "executable": "trajectory_node",
                 "name": "scoop_trajectory",
                 # a loaded machine may match the simulator's /joint_states late after start-up
-                "parameters": ["package://scoop_bringup/config/cell.yaml", {"joint_states_timeout": 15.0}],
+                "parameters": [
+                    "package://scoop_description/config/cell.yaml",
+                    {"joint_states_timeout": 15.0},
+                ],
             },
             {
                 "package": "scoop_arm_driver",
                 "executable": "arm_driver_node",
                 "name": "scoop_arm_driver",
                 # the simulator shares 2 CPU cores with the graph: allow slow state updates
-                "parameters": ["package://scoop_bringup/config/cell.yaml", {"state_timeout": 2.0}],
+                "parameters": ["package://scoop_description/config/cell.yaml", {"state_timeout": 2.0}],
             },
         ]
     )

@@ -5,5 +5,5 @@ nodes:
     executable: echo_node
     name: scoop_echo
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - {feedback_count: 3, feedback_period: 0.1}

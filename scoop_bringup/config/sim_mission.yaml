@@ -10,33 +10,33 @@ nodes:
     executable: sim_node
     name: scoop_sim
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
     required: true
   - package: scoop_perception
     executable: capture_node
     name: scoop_capture
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
     required: true
   - package: scoop_perception
     executable: patch_node
     name: scoop_patches
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - {max_patches: 20000}
     required: true
   - package: scoop_perception
     executable: volume_node
     name: scoop_volume
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - {opening.x_min: -0.11}    # the simulated bowl is 0.11 m from its edge to its back wall
     required: true
   - package: scoop_model
     executable: scoring_node
     name: scoop_scorer
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - {num_threads: 2}          # model_path empty = scoop_model's committed default model
     required: false               # without a model, vol-max missions still run; the others fail with SCORING_FAILED
     respawn: true
@@ -46,13 +46,13 @@ nodes:
     executable: trajectory_node
     name: scoop_trajectory
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
     required: true
   - package: scoop_arm_driver
     executable: arm_driver_node
     name: scoop_arm_driver
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - {state_timeout: 2.0}      # the simulator shares 2 CPU cores with the graph: allow slow state updates
     required: true
     respawn: true
@@ -62,7 +62,7 @@ nodes:
     executable: mission_node
     name: scoop_mission
     parameters:
-      - package://scoop_bringup/config/cell.yaml
+      - package://scoop_description/config/cell.yaml
       - package://scoop_planner/config/mission.yaml
       - {timeouts.wait_for_server: 30.0}  # a respawned scorer or driver needs ~10 s to serve again
     required: true

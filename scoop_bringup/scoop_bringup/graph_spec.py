@@ -8,7 +8,7 @@ A graph file is YAML::
         name: scoop_sim             # optional: node name (remaps __node)
         namespace: /                # optional
         parameters:                 # optional: files and inline mappings, applied in order
-          - package://scoop_bringup/config/cell.yaml   # a package's share directory
+          - package://scoop_description/config/cell.yaml   # a package's share directory
           - sim.yaml                                   # relative to this graph file
           - {publish_rate: 30.0}                       # inline
         remappings: {/in: /out}     # optional

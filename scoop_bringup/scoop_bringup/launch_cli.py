@@ -29,7 +29,7 @@ def resolve_graph(ref: str) -> str:
         path = os.path.join(share, candidate)
         if os.path.isfile(path):
             return path
-    graphs = sorted(f[:-5] for f in os.listdir(share) if f.endswith(".yaml") and f != "cell.yaml")
+    graphs = sorted(f[:-5] for f in os.listdir(share) if f.endswith(".yaml"))
     raise BringupError(f"graph '{ref}' is neither a file nor one of scoop_bringup's graphs {graphs}")
 
 

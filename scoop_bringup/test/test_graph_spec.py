@@ -20,7 +20,7 @@ def write(tmp_path, doc) -> pathlib.Path:
 
 
 def test_shipped_graphs_parse():
-    graphs = [p for p in CONFIG.glob("*.yaml") if p.name != "cell.yaml"]
+    graphs = list(CONFIG.glob("*.yaml"))
     assert graphs
     for path in graphs:
         specs = load_graph(path)
@@ -43,7 +43,7 @@ def test_command_line_has_name_namespace_params_and_remaps(tmp_path):
                     "namespace": "robot",
                     "parameters": [
                         "p.yaml",
-                        "package://scoop_bringup/config/cell.yaml",
+                        "package://scoop_description/config/cell.yaml",
                         {"feedback_count": 2},
                     ],
                     "remappings": {"~/out/ScoopAction": "/actions"},
@@ -58,7 +58,7 @@ def test_command_line_has_name_namespace_params_and_remaps(tmp_path):
     assert argv[1:6] == ["--ros-args", "-r", "__node:=e1", "-r", "__ns:=/robot"]
     files = [argv[i + 1] for i, a in enumerate(argv) if a == "--params-file"]
     assert files[0] == str(tmp_path / "p.yaml")
-    assert files[1].endswith("share/scoop_bringup/config/cell.yaml")
+    assert files[1].endswith("share/scoop_description/config/cell.yaml")
     assert yaml.safe_load(pathlib.Path(files[2]).read_text()) == {
         "/**": {"ros__parameters": {"feedback_count": 2}}
     }

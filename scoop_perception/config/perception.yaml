@@ -1,4 +1,4 @@
-# Parameters of the perception nodes (apply after scoop_bringup/config/cell.yaml, which
+# Parameters of the perception nodes (apply after scoop_description/config/cell.yaml, which
 # carries the cell geometry: cell.T_tray_camera, cell.T_tray_measure, tray.size, scoop.width).
 /scoop_capture:
   ros__parameters:

@@ -3,12 +3,12 @@ nodes:
   - package: scoop_perception
     executable: capture_node
     name: scoop_capture
-    parameters: [package://scoop_bringup/config/cell.yaml, perception.yaml]
+    parameters: [package://scoop_description/config/cell.yaml, perception.yaml]
   - package: scoop_perception
     executable: patch_node
     name: scoop_patches
-    parameters: [package://scoop_bringup/config/cell.yaml, perception.yaml]
+    parameters: [package://scoop_description/config/cell.yaml, perception.yaml]
   - package: scoop_perception
     executable: volume_node
     name: scoop_volume
-    parameters: [package://scoop_bringup/config/cell.yaml, perception.yaml]
+    parameters: [package://scoop_description/config/cell.yaml, perception.yaml]

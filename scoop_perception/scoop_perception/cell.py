@@ -1,4 +1,4 @@
-"""Defaults of the work cell, the same numbers as scoop_bringup/config/cell.yaml.
+"""Defaults of the work cell: scoop_description's cell.yaml, as perception's cores use it.
 
 The nodes take these from ROS parameters (cell.yaml is applied to every node); the pure
 cores use them as defaults so that library users (dataset loader, tests) see the same
@@ -9,25 +9,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from scoop_description import CELL
 from scoop_perception.poses import pose_to_matrix
 
-TRAY_SIZE = (0.9, 0.6, 0.2)
+TRAY_SIZE = CELL.tray_size
 """Inner length (x), width (y) and wall height (z) of the tray, m."""
 
-CAMERA_WIDTH = 640
-CAMERA_HEIGHT = 480
-CAMERA_FX = 460.0
-CAMERA_FY = 460.0
-CAMERA_CX = 319.5
-CAMERA_CY = 239.5
+CAMERA_WIDTH = CELL.camera_width
+CAMERA_HEIGHT = CELL.camera_height
+CAMERA_FX = CELL.camera_fx
+CAMERA_FY = CELL.camera_fy
+CAMERA_CX = CELL.camera_cx
+CAMERA_CY = CELL.camera_cy
 
-T_TRAY_CAMERA_POSE = (0.0, 0.0, 0.90, np.pi, 0.0, 0.0)
+T_TRAY_CAMERA_POSE = CELL.T_tray_camera
 """Camera optical frame in the tray frame, [x, y, z, roll, pitch, yaw]."""
 
-T_TRAY_MEASURE_POSE = (0.25, -0.15, 0.40, 0.0, 0.0, 0.0)
+T_TRAY_MEASURE_POSE = CELL.T_tray_measure
 """The measuring pose of `scoop_tip` in the tray frame, [x, y, z, roll, pitch, yaw]."""
 
-SCOOP_WIDTH = 0.08
+SCOOP_WIDTH = CELL.scoop_width
 """Blade width, m."""
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description import CELL
 from scoop_planner.errors import PlannerError
 from scoop_planner.scoop_path import ATTACK_ANGLE, DRAG_LENGTH  # the paper's fixed scoop motion
 
@@ -24,7 +25,7 @@ STIFFNESS_SOFT = 0
 STIFFNESS_HARD = 1
 STIFFNESS_NAMES = {STIFFNESS_SOFT: "soft", STIFFNESS_HARD: "hard"}
 DEPTH_RANGE = (0.03, 0.08)  # m, the paper's penetration depths
-SCOOP_WIDTH = 0.08  # m, blade width (cell.yaml scoop.width)
+SCOOP_WIDTH = CELL.scoop_width  # m, blade width (cell.yaml scoop.width)
 
 
 def penetration_run(depth: float, attack_angle: float = ATTACK_ANGLE) -> float:

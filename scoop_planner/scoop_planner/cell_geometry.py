@@ -1,7 +1,7 @@
 """The work cell's geometry (tray, UR5e base, scoop tool, measuring pose) as numpy transforms.
 
-The defaults are the numbers of ``scoop_bringup/config/cell.yaml`` (the one source of truth,
-which the nodes read as parameters); :meth:`CellGeometry.from_pose_vectors` builds the same
+The defaults are scoop_description's cell.yaml (the one source of these numbers, which the
+nodes read as parameters); :meth:`CellGeometry.from_pose_vectors` builds the same
 object from those parameter values. Pure numpy, no ROS.
 """
 
@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description import CELL
 from scoop_planner.errors import PlannerError
 from scoop_planner.rigid_transforms import matrix_from_pose
 
@@ -19,12 +20,12 @@ __all__ = ["DEFAULT_POSES", "CellGeometry", "CellGeometryError"]
 
 # cell.yaml: [x, y, z, roll, pitch, yaw] (m, rad, fixed-axis XYZ).
 DEFAULT_POSES = {
-    "T_tray_base": [0.0, -0.50, 0.30, 0.0, 0.0, 0.0],
-    "T_flange_tip": [0.0, 0.0, 0.16, 0.0, -math.pi / 2, 0.0],
-    "T_tray_measure": [0.25, -0.15, 0.40, 0.0, 0.0, 0.0],
+    "T_tray_base": list(CELL.T_tray_base),
+    "T_flange_tip": list(CELL.T_flange_tip),
+    "T_tray_measure": list(CELL.T_tray_measure),
 }
-DEFAULT_TRAY_SIZE = (0.9, 0.6, 0.2)
-DEFAULT_SCOOP_WIDTH = 0.08
+DEFAULT_TRAY_SIZE = CELL.tray_size
+DEFAULT_SCOOP_WIDTH = CELL.scoop_width
 
 
 class CellGeometryError(PlannerError):

@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from scoop_description import CELL
 from scoop_model.cli_args import non_finite_parameter
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
@@ -133,7 +134,7 @@ class MissionNode(Node):
         p("grid.depths", list(g.depths), _describe("scoop depths, m, each in [0.03, 0.08]"))
         p("grid.stiffnesses", list(g.stiffnesses), _describe("stiffnesses: 0 soft, 1 hard"))
         p("grid.tray_margin", 0.02, _describe("clearance of every sweep from the tray walls, m", 0.0, 0.2))
-        p("tray.size", [0.9, 0.6, 0.2], _describe("tray inner length, width, height, m (cell.yaml)"))
+        p("tray.size", list(CELL.tray_size), _describe("tray inner length, width, height, m (cell.yaml)"))
         p("models.codega_ucb", "", _describe("scorer model of codega-ucb; empty = the scorer's default"))
         p("models.greedy", "", _describe("scorer model of greedy (the non-adaptive mean); empty = default"))
         c = _DEFAULT_PORTS

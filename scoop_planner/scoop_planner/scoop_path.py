@@ -58,6 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scoop_description import CELL
 from scoop_planner.errors import PlannerError
 from scoop_planner.rigid_transforms import interpolate_transform, rot_y, rot_z, rotation_angle, transform
 
@@ -104,7 +105,7 @@ CLOSING_ANGLE = math.radians(190.0)
 DRAG_LENGTH = 0.06
 LIFT_HEIGHT = 0.02
 APPROACH_HEIGHT = 0.05
-CLOSING_PIVOT = 0.16  # m behind the cutting edge: the flange (cell.T_flange_tip)
+CLOSING_PIVOT = CELL.T_flange_tip[2]  # m behind the cutting edge: the flange (cell.T_flange_tip)
 
 
 class ScoopPathError(PlannerError):

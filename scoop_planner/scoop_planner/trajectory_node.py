@@ -4,7 +4,7 @@ Plans the paper's scoop for an action on the UR5e (:mod:`scoop_planner.trajector
 answers the timed trajectory of scoop_tip in base_link with its joint path. The start joints
 are the request's, or the latest ``/joint_states`` when the request leaves them empty.
 
-Parameters (cell geometry as in scoop_bringup/config/cell.yaml; limits validated on set):
+Parameters (cell geometry as in scoop_description/config/cell.yaml; limits validated on set):
 ``cell.T_tray_base``, ``cell.T_flange_tip``, ``cell.T_tray_measure``, ``tray.size``,
 ``scoop.width``, ``max_velocity``, ``max_acceleration``, ``max_jerk`` (6 each, per joint),
 ``scoop_speed``, ``scoop_angular_speed``, ``transfer_speed``, ``transfer_angular_speed``,

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description import CELL
+
 __all__ = ["TrayCollisionModel"]
 
 
@@ -56,12 +58,13 @@ class TrayCollisionModel:
         margin: clearance required from every box, m.
     """
 
-    tray_size: np.ndarray = field(default_factory=lambda: np.array([0.9, 0.6, 0.2]))
+    tray_size: np.ndarray = field(default_factory=lambda: np.array(CELL.tray_size))
     wall_thickness: float = 0.02
     floor_thickness: float = 0.02
     scoop_box_min: np.ndarray = field(default_factory=lambda: np.array([-0.12, -0.04, 0.0]))
     scoop_box_max: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.04, 0.04]))
-    flange_in_tip: np.ndarray = field(default_factory=lambda: np.array([-0.16, 0.0, 0.0]))
+    # the flange lies T_flange_tip.z behind the cutting edge, along -x of scoop_tip
+    flange_in_tip: np.ndarray = field(default_factory=lambda: np.array([-CELL.T_flange_tip[2], 0.0, 0.0]))
     link_radius: float = 0.06
     point_spacing: float = 0.01
     margin: float = 0.005

@@ -4,9 +4,9 @@ Pure numpy (no ROS).
 
 Model
 -----
-Standard Denavit-Hartenberg parameters published by Universal Robots for the UR5e (m, rad):
-``d = (0.1625, 0, 0, 0.1333, 0.0997, 0.0996)``, ``a = (0, -0.425, -0.3922, 0, 0, 0)``,
-``alpha = (pi/2, 0, 0, pi/2, -pi/2, 0)``; link i is ``Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``.
+Standard Denavit-Hartenberg parameters published by Universal Robots for the UR5e (m, rad),
+read from scoop_description (``config/ur5e.yaml``: ``d``, ``a``, ``alpha``, joint names and
+limits); link i is ``Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``.
 The DH chain ends at the flange frame ``tool0``.
 
 Frames: poses are given in the ROS ``base_link`` frame of ur_description, which is the DH
@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description import UR5E
 from scoop_planner.errors import PlannerError
 from scoop_planner.rigid_transforms import rot_z, transform
 
@@ -49,20 +50,13 @@ __all__ = [
     "UR5eKinematics",
 ]
 
-DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
-DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
-DH_ALPHA = (math.pi / 2.0, 0.0, 0.0, math.pi / 2.0, -math.pi / 2.0, 0.0)
-JOINT_NAMES = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
-# ur_description's UR5e joint limits (rad): +-2 pi everywhere except the elbow, +-pi.
-DEFAULT_LOWER = (-2 * math.pi, -2 * math.pi, -math.pi, -2 * math.pi, -2 * math.pi, -2 * math.pi)
-DEFAULT_UPPER = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
+DH_D = UR5E.dh_d
+DH_A = UR5E.dh_a
+DH_ALPHA = UR5E.dh_alpha
+JOINT_NAMES = UR5E.joint_names
+# ur_description's UR5e joint limits (rad).
+DEFAULT_LOWER = UR5E.joint_lower
+DEFAULT_UPPER = UR5E.joint_upper
 
 
 class KinematicsError(PlannerError):

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from scoop_description import UR5E
 from scoop_planner.errors import PlannerError
 from scoop_planner.rigid_transforms import matrix_from_pose, rotation_log
 from scoop_planner.ur5e_kinematics import UR5eKinematics
@@ -23,7 +24,8 @@ def test_zero_configuration_matches_the_dh_parameters() -> None:
     # base_link is the DH base turned by pi about z.
     k = UR5eKinematics()
     T = k.fk(np.zeros(6))
-    np.testing.assert_allclose(T[:3, 3], [0.425 + 0.3922, 0.1333 + 0.0996, 0.1625 - 0.0997], atol=1e-12)
+    (d1, _, _, d4, d5, d6), (_, a2, a3, *_) = UR5E.dh_d, UR5E.dh_a
+    np.testing.assert_allclose(T[:3, 3], [-(a2 + a3), d4 + d6, d1 - d5], atol=1e-12)
     T_tool = UR5eKinematics(T_flange_tool=TOOL).fk(np.zeros(6))
     np.testing.assert_allclose(T_tool[:3, 3], T[:3, 3] + 0.16 * T[:3, 2], atol=1e-12)
     np.testing.assert_allclose(T_tool[:3, 0], T[:3, 2], atol=1e-12)  # blade along the flange normal

@@ -23,7 +23,7 @@ NODE = [
         "package": "scoop_planner",
         "executable": "trajectory_node",
         "name": "scoop_trajectory",
-        "parameters": ["package://scoop_bringup/config/cell.yaml"],
+        "parameters": ["package://scoop_description/config/cell.yaml"],
     }
 ]
 

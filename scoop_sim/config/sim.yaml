@@ -1,4 +1,4 @@
-# Parameters of the simulator process (apply after scoop_bringup/config/cell.yaml).
+# Parameters of the simulator process (apply after scoop_description/config/cell.yaml).
 /scoop_sim:
   ros__parameters:
     seed: 0                  # first terrain's seed (topography, composition, hidden packing)

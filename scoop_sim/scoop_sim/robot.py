@@ -1,8 +1,9 @@
 """MJCF of the UR5e with the scoop, built from Universal Robots' published parameters.
 
 Kinematics: the standard DH table UR publishes for the UR5e ("DH parameters for
-calculations of kinematics and dynamics"): a, d, alpha below; masses and centres of mass
-(in DH frame i) from the same table. UR does not publish inertia tensors there; each link's
+calculations of kinematics and dynamics"): a, d, alpha and the joint limits from
+scoop_description (config/ur5e.yaml); masses and centres of mass (in DH frame i) from the
+same table. UR does not publish inertia tensors there; each link's
 inertia is that of a solid cylinder of the link's mass and size (stated per link).
 Frames follow ur_description: `base_link` is DH frame 0 ("base") turned by pi about z, and
 `tool0` (the flange) is DH frame 6. Joint limits: +-2 pi, the elbow +-pi (ur_description);
@@ -22,11 +23,12 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scoop_description import UR5E
 from scoop_sim.cell import CELL, pose_to_matrix
 
-UR5E_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)  # m
-UR5E_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)  # m
-UR5E_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)  # rad
+UR5E_A = UR5E.dh_a  # m
+UR5E_D = UR5E.dh_d  # m
+UR5E_ALPHA = UR5E.dh_alpha  # rad
 UR5E_MASS = (3.761, 8.058, 2.846, 1.37, 1.3, 0.365)  # kg
 UR5E_COM = (  # m, in DH frame i
     (0.0, -0.02561, 0.00193),
@@ -39,23 +41,14 @@ UR5E_COM = (  # m, in DH frame i
 # (radius, length, axis of the cylinder in DH frame i) used for the inertia estimate
 UR5E_CYLINDER = (
     (0.060, 0.15, "z"),
-    (0.060, 0.425, "x"),
+    (0.060, -UR5E_A[1], "x"),
     (0.045, 0.392, "x"),
     (0.040, 0.12, "z"),
     (0.040, 0.12, "z"),
     (0.040, 0.05, "z"),
 )
-JOINT_NAMES: tuple[str, ...] = (
-    "shoulder_pan_joint",
-    "shoulder_lift_joint",
-    "elbow_joint",
-    "wrist_1_joint",
-    "wrist_2_joint",
-    "wrist_3_joint",
-)
-JOINT_LIMITS = (
-    ((-2 * math.pi, 2 * math.pi),) * 2 + ((-math.pi, math.pi),) + ((-2 * math.pi, 2 * math.pi),) * 3
-)
+JOINT_NAMES: tuple[str, ...] = UR5E.joint_names
+JOINT_LIMITS = tuple(zip(UR5E.joint_lower, UR5E.joint_upper, strict=True))
 TORQUE_LIMITS = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)  # Nm
 JOINT_DAMPING = (2.0, 2.0, 1.5, 0.5, 0.5, 0.5)  # Nms/rad, viscous friction of the gearboxes
 # kg m^2, motor rotor inertia seen through the ~101:1 harmonic drives (rotor ~3e-5 and
@@ -130,7 +123,7 @@ def scoop_geoms_xml() -> str:
         f'<geom name="scoop_back" type="box" size="{t / 2:.5g} {w / 2 + t:.5g} {wall_h / 2:.5g}" '
         f'pos="{-L - t / 2:.5g} 0 {(W - P) / 2:.5g}"/>'
     )
-    handle_len = 0.16 - L
+    handle_len = CELL.T_flange_tip[2] - L  # to the flange
     handle = (
         f'<geom name="scoop_handle" type="box" size="{handle_len / 2:.5g} 0.012 0.008" '
         f'pos="{-L - handle_len / 2:.5g} 0 0" contype="0" conaffinity="0"/>'

@@ -26,7 +26,7 @@ def _node_spec() -> list[dict]:
             "package": "scoop_sim",
             "executable": "sim_node",
             "name": "scoop_sim",
-            "parameters": ["package://scoop_bringup/config/cell.yaml", str(CONFIG), {"camera_rate": 5.0}],
+            "parameters": ["package://scoop_description/config/cell.yaml", str(CONFIG), {"camera_rate": 5.0}],
         }
     ]
 

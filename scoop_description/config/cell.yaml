@@ -1,6 +1,6 @@
-# The work cell's geometry: one source of truth for every node (ROS parameter file,
-# applied to all nodes by the wildcard). Pure cores carry the same values as their
-# defaults; tests/test_cell_geometry.py checks that they agree.
+# The work cell's geometry: the one source of these numbers. The nodes get it as a ROS
+# parameter file (applied to all nodes by the wildcard); the pure cores read the same file
+# through scoop_description.loader (load_cell), so no other file repeats a number of it.
 #
 # Frames (REP 103/105): `tray` has its origin at the centre of the tray floor, x along
 # the 0.9 m side, y along the 0.6 m side, z up. Poses are [x, y, z, roll, pitch, yaw]
