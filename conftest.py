@@ -26,6 +26,7 @@ for _name in (
     "scoop_arm_driver",
     "scoop_sim",
     "scoop_bringup",
+    "scoop_experiments",
 ):
     importlib.import_module(_name)
 

@@ -7,20 +7,25 @@
   <maintainer email="scoop@example.com">scoop developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>scoop_msgs</exec_depend>
-  <exec_depend>scoop_bringup</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-gpytorch</exec_depend>
+  <exec_depend>python3-linear-operator</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-torch</exec_depend>
-  <exec_depend>scoop_sim</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-safetensors</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <!-- gpytorch and safetensors come from PyPI (requirements/base.in); no rosdep keys -->
 
+  <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>
+
+  <!-- gpytorch and safetensors come from PyPI (requirements/base.in); no rosdep keys -->
 
   <export>
     <build_type>ament_python</build_type>

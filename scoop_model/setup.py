@@ -26,7 +26,6 @@ setup(
     entry_points={
         "console_scripts": [
             "scoring_node = scoop_model.scoring_node:main",
-            "scoop_collect = scoop_model.collect:main",
             "scoop_train = scoop_model.train:main",
             "scoop_evaluate = scoop_model.evaluate:main",
             "scoop_diagnose = scoop_model.diagnose:main",

@@ -7,16 +7,22 @@
   <maintainer email="scoop@example.com">scoop developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>scoop_msgs</exec_depend>
-  <exec_depend>scoop_bringup</exec_depend>
+  <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
+  <exec_depend>scoop_model</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-mcap-ros2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-ruckig</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 
+  <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

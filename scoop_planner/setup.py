@@ -23,9 +23,6 @@ setup(
         "console_scripts": [
             "trajectory_node = scoop_planner.trajectory_node:main",
             "mission_node = scoop_planner.mission_node:main",
-            "scoop_mission = scoop_planner.mission_cli:main",
-            "scoop_closed_loop = scoop_planner.closed_loop:main",
-            "scoop_decision_bench = scoop_planner.decision_bench:main",
         ],
     },
 )

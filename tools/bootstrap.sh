@@ -48,7 +48,7 @@ SETUP
 done
 
 # 3. colcon workspace (symlink install: Python edits need no rebuild).
-pkgs=(scoop_msgs scoop_description scoop_perception scoop_model scoop_planner scoop_arm_driver scoop_sim scoop_bringup)
+pkgs=(scoop_msgs scoop_description scoop_perception scoop_model scoop_planner scoop_arm_driver scoop_sim scoop_bringup scoop_experiments)
 build_hash=$( {
   echo "$lock_hash"
   for p in "${pkgs[@]}"; do
@@ -67,6 +67,9 @@ if [ $force = 1 ] || [ ! -f install/setup.bash ] || [ "$(cat .bootstrap-stamp 2>
   # A file moved or deleted in the source leaves a dangling link in a symlink-install build
   # folder, on which colcon's copy step fails: drop those first.
   [ -d build ] && find build -xtype l -delete
+  # Console scripts are regenerated from each setup.py: drop the old ones, so a script that
+  # moved to another package does not linger on PATH.
+  for p in "${pkgs[@]}"; do rm -rf "install/$p/lib/$p"; done
   colcon --log-base log build --symlink-install --base-paths "${pkgs[@]}" \
     --event-handlers console_cohesion- summary+ \
     --cmake-args -DCMAKE_PROJECT_INCLUDE="$root/tools/cmake/fix_foreign_includes.cmake" -DBUILD_TESTING=OFF

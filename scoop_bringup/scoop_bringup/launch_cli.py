@@ -12,10 +12,10 @@ from scoop_bringup.supervisor import (
     DEFAULT_DOMAIN_ID,
     MAX_DOMAIN_ID,
     Supervisor,
+    domain_id_arg,
     graph_environment,
     main_loop,
 )
-from scoop_model.cli_args import int_in
 
 
 def resolve_graph(ref: str) -> str:
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("graph", help="graph YAML file, or the name of a graph in scoop_bringup/config")
     parser.add_argument(
         "--domain-id",
-        type=int_in(0, MAX_DOMAIN_ID),
+        type=domain_id_arg,
         default=None,
         help=f"ROS_DOMAIN_ID of the graph, 0..{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
     )
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.domain_id is None:
         try:
-            args.domain_id = int_in(0, MAX_DOMAIN_ID)(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
+            args.domain_id = domain_id_arg(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
         except argparse.ArgumentTypeError as exc:
             parser.error(f"$ROS_DOMAIN_ID: {exc}")
     try:

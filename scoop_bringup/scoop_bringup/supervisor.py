@@ -8,6 +8,7 @@ by process-group id. Pure module: no rclpy.
 
 from __future__ import annotations
 
+import argparse
 import collections
 import os
 import signal
@@ -22,6 +23,22 @@ from scoop_bringup.graph_spec import NodeSpec, command_line, inline_parameter_fi
 
 DEFAULT_DOMAIN_ID = 42
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID whose Fast DDS ports are valid (default port mapping)
+
+
+def domain_id_arg(text: str) -> int:
+    """argparse type of ``--domain-id``: a whole number in [0, MAX_DOMAIN_ID]."""
+    try:
+        value = int(text, 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a whole number; give one in [0, {MAX_DOMAIN_ID}]"
+        ) from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f"{value} is outside [0, {MAX_DOMAIN_ID}]")
+    return value
+
+
+domain_id_arg.__name__ = "whole number"
 
 
 def loopback_profile() -> str:

@@ -29,15 +29,19 @@ from scoop_msgs.srv import (
     PlanScoopTrajectory,
     ScoreActions,
 )
+from scoop_perception import tray_geometry
 from scoop_planner.action_grid import ActionGrid
 from scoop_planner.conversions import (
     action_to_msg,
     float32_array,
     float64_array,
+    joints_from_joint_state,
     observation_arrays,
     patches_from_response,
+    trajectory_to_msg,
 )
 from scoop_planner.errors import PlannerError
+from scoop_planner.measure_move import plan_to_measure
 from scoop_planner.mission import (
     Action,
     ExecutionReport,
@@ -50,6 +54,7 @@ from scoop_planner.mission import (
     SupportSet,
 )
 from scoop_planner.scoop_path import PHASE_NAMES
+from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES, ScoopTrajectoryPlanner, TrajectoryError
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 _PLAN_CODES = {1: "UNREACHABLE", 2: "JOINT_LIMIT", 3: "COLLISION", 4: "INVALID_REQUEST", 5: "DISCONTINUOUS"}
@@ -294,8 +299,6 @@ class RosPorts:
         return Posterior(np.asarray(res.mean, dtype=np.float64), np.asarray(res.std, dtype=np.float64))
 
     def height_map(self, observation: Observation) -> HeightMap:
-        from scoop_perception import tray_geometry
-
         try:
             _rgb, depth, K, T = observation_arrays(observation.data)
             hm = tray_geometry.height_map(depth, K, T)
@@ -325,8 +328,6 @@ class RosPorts:
         the failure code name, or "" when the action may be planned (or cannot be screened:
         no joint state yet); the trajectory node's answer decides.
         """
-        from scoop_planner.conversions import joints_from_joint_state
-        from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES, ScoopTrajectoryPlanner, TrajectoryError
 
         if not self.config.screen or self._joints is None:
             return ""
@@ -458,9 +459,6 @@ class RosPorts:
 
     def _to_measure(self) -> None:
         """Move the scoop from where it is to the measuring pose (a slow free joint move, hard stiffness)."""
-        from scoop_planner.conversions import joints_from_joint_state, trajectory_to_msg
-        from scoop_planner.measure_move import plan_to_measure
-        from scoop_planner.trajectory import JOINT_NAMES
 
         end = time.monotonic() + self.config.wait_for_server + 5.0
         while self._joints is None and time.monotonic() < end and not self.stop.is_set():

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from scoop_sim.errors import InvalidActionError
+
 SOFT = (250.0, 6.0)  # N/m, Nm/rad
 HARD = (750.0, 20.0)
 LAMBDA_MIN = np.array([0.5, 0.5, 0.5, 0.01, 0.01, 0.01])  # kg, kg m^2
@@ -40,8 +42,6 @@ class Stiffness:
         elif key in ("1", "hard"):
             t, r = HARD
         else:
-            from scoop_sim.errors import InvalidActionError
-
             raise InvalidActionError(f"unknown stiffness {stiffness!r}; valid: 'soft' (0), 'hard' (1)")
         return cls(np.full(3, t), np.full(3, r))
 

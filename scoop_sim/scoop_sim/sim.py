@@ -3,13 +3,14 @@
     sim = ScoopSim(seed=0)
     info = sim.reset(seed=3, spec={"composition": "partition", "materials": ["Sand", "Gravel"]})
     rgb, depth = sim.render()              # overhead camera, depth in m along the optical axis
-    res = sim.execute(0.1, 0.0, 0.0, 0.05, "hard")   # the scoop, through impedance control
+    res = sim.execute(times, T_tray_tool, phases, "hard")  # a scoop's tool poses, through impedance control
     res.volume                              # m^3 held at the measuring pose
     rgb, depth = sim.render_measurement()   # camera view of the scoop at cell.T_tray_measure
 
 Everything is in the tray frame (origin at the centre of the tray floor, z up), SI units.
 The same reset seed gives the same terrain, and the same sequence of execute() calls then
-gives the same outcomes.
+gives the same outcomes. The simulator plans no scoop: execute() tracks the tool poses it is
+given (``scoop_planner.scoop_motion.execute_action`` plans a scoop action's and hands them over).
 
 The fast path (default) teleports the arm to the scoop start and runs the soil-coupled
 physics only for the scoop itself; `full_cycle=True` also drives the approach from the
@@ -28,7 +29,7 @@ from scipy.spatial.transform import Rotation
 from scoop_sim import bowl
 from scoop_sim.appearance import TerrainPainter
 from scoop_sim.cell import CELL, pose_to_matrix
-from scoop_sim.errors import InvalidActionError, InvalidSpecError
+from scoop_sim.errors import InvalidSpecError
 from scoop_sim.impedance import ImpedanceController, Stiffness
 from scoop_sim.kinematics import solve_ik
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
@@ -36,7 +37,7 @@ from scoop_sim.robot import JOINT_NAMES
 from scoop_sim.scene import TIMESTEP, build_model
 from scoop_sim.soil import ScoopEvent, SoilModel
 from scoop_sim.terrain import MAX_ELEVATION, Terrain, TerrainInfo, TerrainSpec, random_spec, terrain_id
-from scoop_sim.trajectory import PHASE_LIFT, PoseTrajectory, _Builder, scoop_trajectory
+from scoop_sim.trajectory import PHASE_LIFT, PoseTrajectory, _Builder, from_waypoints
 
 # rad, arm folded away from the tray, out of the camera's view (every joint at tray y <= -0.40 m).
 # On the planner's preferred IK branch (elbow q3 < 0, sin q5 > 0): the planner never changes
@@ -49,7 +50,6 @@ Q_READY = np.array([math.pi / 2, -1.2, 1.6, -1.97, -math.pi / 2, 0.0])  # rad, s
 # view of the bowl (the elbow-up branch nearest Q_READY puts wrists 1 and 2 over the back of
 # the bowl, between it and the camera, and hides ~15 % of the opening)
 Q_MEASURE = np.array([-1.15, -2.57, -2.23, -4.62, -0.42, 1.57])
-DEPTH_RANGE = (0.0, 0.10)  # m, accepted scoop depths (the paper uses 0.03-0.08)
 
 
 @dataclass
@@ -251,34 +251,24 @@ class ScoopSim:
     # ------------------------------------------------------------------ the scoop
     def execute(
         self,
-        x: float,
-        y: float,
-        yaw: float,
-        depth: float,
+        times: np.ndarray,
+        T_tray_tool: np.ndarray,
+        phases: np.ndarray,
         stiffness: int | str,
         full_cycle: bool = False,
     ) -> ScoopResult:
-        """Execute one scoop action (ScoopAction semantics, tray frame) and return its outcome.
+        """Execute one scoop given as tool poses and return its outcome.
 
+        times: (N,) s from 0, increasing; T_tray_tool: (N, 4, 4) scoop_tip poses in the tray
+        frame; phases: (N,) ScoopTrajectory.PHASE_* (the scoop ends once the bowl has left the
+        soil in PHASE_LIFT or later). The arm starts at the first pose (teleported there, or
+        driven from where it is with full_cycle, which also moves it to the measuring pose after).
         stiffness: 'soft' / 0 (250 N/m, 6 Nm/rad) or 'hard' / 1 (750 N/m, 20 Nm/rad).
-        Raises InvalidActionError for NaN or out-of-range values, UnreachableError when the
-        arm cannot reach the start pose.
+        Raises InvalidActionError for a malformed trajectory or stiffness, UnreachableError when
+        the arm cannot reach the start pose.
         """
-        vals = np.array([x, y, yaw, depth], dtype=float)
-        if not np.all(np.isfinite(vals)):
-            raise InvalidActionError(
-                f"scoop action has non-finite values: x={x}, y={y}, yaw={yaw}, depth={depth}"
-            )
-        hx, hy = CELL.tray_size[0] / 2 - 0.05, CELL.tray_size[1] / 2 - 0.05
-        if abs(x) > hx or abs(y) > hy:
-            raise InvalidActionError(
-                f"scoop start ({x:.3f}, {y:.3f}) m is outside the tray area |x| <= {hx}, |y| <= {hy}"
-            )
-        if not DEPTH_RANGE[0] < depth <= DEPTH_RANGE[1]:
-            raise InvalidActionError(f"scoop depth {depth} m is outside ({DEPTH_RANGE[0]}, {DEPTH_RANGE[1]}]")
+        traj = from_waypoints(times, T_tray_tool, phases)
         stiff = Stiffness.preset(stiffness)
-        z0 = float(self.terrain.surface_height(x, y))
-        traj = scoop_trajectory(x, y, yaw, depth, z0, tray_height=CELL.tray_size[2])
         pos0, rot0, _ = traj.sample(0.0)
         T0 = np.eye(4)
         T0[:3, :3], T0[:3, 3] = rot0, pos0

@@ -1,73 +1,24 @@
-"""The scoop motion of the tool frame, time-parameterised, in the tray frame.
+"""Tool-pose trajectories as the simulator executes them: interpolation of given waypoints.
 
-The geometry is the deployed planner's: the key poses of
-:func:`scoop_planner.scoop_path.scoop_waypoints` (attack 135 deg, drag 0.06 m, closing to
-190 deg about the flange pivot 0.16 m behind the cutting edge, lift 0.02 m) interpolated by
-:func:`scoop_planner.scoop_path.interpolate_segment`, so data collected with
-``ScoopSim.execute`` sees the same scoop as the deployed graph. The timing follows the planner's
-Cartesian speed caps (read from ``scoop_planner.trajectory.PlannerConfig``'s defaults): every segment starts and ends at rest, its cutting edge moving at most
-``SCOOP_SPEED`` in the soil (penetrate, drag, lift), ``CLOSING_EDGE_SPEED`` and
-``CLOSING_ANGULAR_SPEED`` on the closing turn and ``APPROACH_SPEED`` on the descent; speeds ramp
-up and down smoothly over ``RAMP_TIME``. After the lift the scoop rises straight up, clear of
-the tray walls, at ``TRANSFER_SPEED`` (phase to_measure).
+The simulator plans no scoop: it is handed the waypoints of one (tray frame, times, poses,
+phases, e.g. from ``scoop_planner.scoop_motion``) and drives its impedance controller's
+target along them. Phases are ``scoop_msgs/ScoopTrajectory``'s PHASE_* constants.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from scoop_planner.scoop_path import (
-    ATTACK_ANGLE,
-    CLOSING_ANGLE,
-    DRAG_LENGTH,
-    LIFT_HEIGHT,
-    PHASE_APPROACH,
-    PHASE_CLOSE,
-    PHASE_DRAG,
-    PHASE_LIFT,
-    PHASE_PENETRATE,
-    PHASE_TO_MEASURE,
-    interpolate_segment,
-    scoop_waypoints,
-)
-from scoop_planner.scoop_path import scoop_orientation as _scoop_orientation
-from scoop_planner.trajectory import PlannerConfig
+from scoop_msgs.msg import ScoopTrajectory
+from scoop_sim.errors import InvalidActionError
 
-__all__ = [
-    "ATTACK_ANGLE",
-    "CLOSING_ANGLE",
-    "DRAG_LENGTH",
-    "LIFT_HEIGHT",
-    "PHASE_APPROACH",
-    "PHASE_CLOSE",
-    "PHASE_DRAG",
-    "PHASE_LIFT",
-    "PHASE_PENETRATE",
-    "PHASE_TO_MEASURE",
-    "PoseTrajectory",
-    "scoop_trajectory",
-    "tool_rotation",
-]
+__all__ = ["PHASE_APPROACH", "PHASE_LIFT", "PoseTrajectory", "from_waypoints"]
 
-_PLANNER = PlannerConfig()  # the deployed planner's defaults: the same speeds here
-SCOOP_SPEED = _PLANNER.scoop_speed  # m/s, cutting edge in the terrain
-CLOSING_EDGE_SPEED = _PLANNER.closing_edge_speed  # m/s, cutting edge on the closing turn
-CLOSING_ANGULAR_SPEED = _PLANNER.scoop_angular_speed  # rad/s, the closing turn
-APPROACH_SPEED = _PLANNER.approach_speed  # m/s, the descent onto the surface
-TRANSFER_SPEED = _PLANNER.transfer_speed  # m/s, moves above the terrain
-CLEARANCE = _PLANNER.clearance  # m above the tray walls after the scoop
-RAMP_TIME = 0.1  # s, smooth speed-up and slow-down of every segment (rest to rest)
-SAMPLE_PERIOD = 0.02  # s between the trajectory's waypoints
-
-
-def tool_rotation(yaw: float, pitch: float) -> np.ndarray:
-    """3x3 rotation of the tool frame in the tray frame: Rz(yaw) Ry(pitch) (pitch = pi - blade angle)."""
-    return _scoop_orientation(yaw, math.pi - pitch)
+PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
+PHASE_LIFT = ScoopTrajectory.PHASE_LIFT
 
 
 @dataclass
@@ -133,71 +84,21 @@ class _Builder:
         )
 
 
-def _rest_to_rest(duration_flat: float, ramp: float, ts: np.ndarray) -> np.ndarray:
-    """Progress u(t) in [0, 1] of a rest-to-rest move: smoothstep speed-up over `ramp` s,
-    constant speed, mirror-image slow-down; total time duration_flat + ramp."""
-    total = duration_flat + ramp
-    v = 1.0 / duration_flat  # progress per second at constant speed
-
-    def ramp_up(t: np.ndarray) -> np.ndarray:
-        tau = np.clip(t / ramp, 0.0, 1.0)
-        return v * ramp * (tau**3 - 0.5 * tau**4)
-
-    ts = np.clip(ts, 0.0, total)
-    mid = v * ramp / 2 + v * (ts - ramp)
-    u = np.where(ts < ramp, ramp_up(ts), np.where(ts > total - ramp, 1.0 - ramp_up(total - ts), mid))
-    return np.clip(u, 0.0, 1.0)
-
-
-def _segment_time(dist: float, angle: float, speed: float, angular_speed: float) -> tuple[float, float]:
-    """(constant-speed time, ramp time) of a segment moving `dist` m and turning `angle` rad."""
-    flat = max(dist / speed, angle / angular_speed, 1e-3)
-    ramp = min(RAMP_TIME, flat)  # a short move: slower, all ramp
-    return flat, ramp
-
-
-def scoop_trajectory(
-    x: float,
-    y: float,
-    yaw: float,
-    depth: float,
-    surface_z: float,
-    tray_height: float = 0.2,
-) -> PoseTrajectory:
-    """Tool poses of one scoop (tray frame): the planner's key poses from the approach pose
-    (0.05 m above the start) through the lift, then straight up to CLEARANCE above the tray
-    walls (tray_height, m). See the module docstring for the timing.
-    """
-    path = scoop_waypoints(x, y, yaw, depth, surface_z)
-    K = path.T_tray_tip
-    z_rise = max(tray_height + CLEARANCE, float(K[-1, 2, 3]))
-    rise = K[-1].copy()
-    rise[2, 3] = z_rise
-    speeds = {
-        PHASE_APPROACH: (APPROACH_SPEED, CLOSING_ANGULAR_SPEED),
-        PHASE_PENETRATE: (SCOOP_SPEED, CLOSING_ANGULAR_SPEED),
-        PHASE_DRAG: (SCOOP_SPEED, CLOSING_ANGULAR_SPEED),
-        PHASE_CLOSE: (CLOSING_EDGE_SPEED, CLOSING_ANGULAR_SPEED),
-        PHASE_LIFT: (SCOOP_SPEED, CLOSING_ANGULAR_SPEED),
-        PHASE_TO_MEASURE: (TRANSFER_SPEED, CLOSING_ANGULAR_SPEED),
-    }
-    chain = [(K[k], int(path.phase[k]), float(path.pivot[k])) for k in range(len(K))]
-    chain.append((rise, PHASE_TO_MEASURE, 0.0))
-    times, poses, phases = [0.0], [K[0][None]], [PHASE_APPROACH]
-    for (T_a, _, _), (T_b, phase, pivot) in itertools.pairwise(chain):
-        angle = float(np.linalg.norm(Rotation.from_matrix(T_b[:3, :3] @ T_a[:3, :3].T).as_rotvec()))
-        dist = max(float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3])), pivot * angle)
-        if dist < 1e-9 and angle < 1e-9:
-            continue
-        flat, ramp = _segment_time(dist, angle, *speeds[phase])
-        n = max(2, math.ceil((flat + ramp) / SAMPLE_PERIOD))
-        ts = np.linspace(0.0, flat + ramp, n + 1)[1:]
-        seg = interpolate_segment(T_a, T_b, _rest_to_rest(flat, ramp, ts), pivot)
-        seg[-1] = T_b
-        times.extend((times[-1] + ts).tolist())
-        poses.append(seg)
-        phases.extend([phase] * n)
-    T = np.concatenate(poses)
-    return PoseTrajectory(
-        np.asarray(times), T[:, :3, 3].copy(), Rotation.from_matrix(T[:, :3, :3]), np.asarray(phases)
-    )
+def from_waypoints(times: np.ndarray, T_tray_tool: np.ndarray, phases: np.ndarray) -> PoseTrajectory:
+    """A PoseTrajectory through the given waypoints: times (N,) s from 0, increasing; tool poses
+    (N, 4, 4) in the tray frame; phases (N,) PHASE_*. Raises InvalidActionError for wrong shapes,
+    non-finite values or times that do not increase."""
+    t = np.asarray(times, dtype=float)
+    T = np.asarray(T_tray_tool, dtype=float)
+    ph = np.asarray(phases)
+    n = len(t)
+    if t.ndim != 1 or n < 2 or T.shape != (n, 4, 4) or ph.shape != (n,):
+        raise InvalidActionError(
+            f"a scoop trajectory needs times (N,), poses (N, 4, 4) and phases (N,) with N >= 2; got "
+            f"{t.shape}, {T.shape}, {ph.shape}"
+        )
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(T))):
+        raise InvalidActionError("a scoop trajectory has non-finite times or poses")
+    if np.any(np.diff(t) <= 0.0):
+        raise InvalidActionError("a scoop trajectory's times must increase")
+    return PoseTrajectory(t, T[:, :3, 3].copy(), Rotation.from_matrix(T[:, :3, :3]), ph)

@@ -5,13 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scoop_planner.scoop_motion import execute_action
+
 pytestmark = pytest.mark.slow
 ACTIONS = [(0.05, 0.0, 0.0, 0.05, "hard"), (-0.1, 0.05, 2.356, 0.04, "soft")]
 
 
 def outcomes(sim, seed):
     info = sim.reset(seed)
-    res = [sim.execute(*a) for a in ACTIONS]
+    res = [execute_action(sim, *a) for a in ACTIONS]
     return info, [r.volume for r in res], sim.height_map(), res[0].T_tray_tool
 
 
@@ -36,5 +38,5 @@ def test_same_terrain_different_hidden_packing_gives_outcome_variance(sim):
     vols = []
     for s in range(3):
         sim.reset(s, spec)
-        vols.append(sim.execute(0.0, 0.0, 0.0, 0.05, "hard").volume)
+        vols.append(execute_action(sim, 0.0, 0.0, 0.0, 0.05, "hard").volume)
     assert np.std(vols) > 2e-6

@@ -17,6 +17,7 @@ import sys
 import numpy as np
 import pytest
 
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim import bowl
 from scoop_sim.grains import bulk_volume
 from scoop_sim.materials import MATERIALS
@@ -34,17 +35,18 @@ ROCK = {"composition": "single", "materials": ["Rock"], "features": [], "base_he
 
 _SCRIPT = """
 import hashlib, json, sys
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim.sim import ScoopSim
 sim = ScoopSim(width=64, height=48)
 sim.reset(7, json.loads(sys.argv[1]))
-vols = [sim.execute(*a).volume.hex() for a in json.loads(sys.argv[2])]
+vols = [execute_action(sim, *a).volume.hex() for a in json.loads(sys.argv[2])]
 print(json.dumps([vols, hashlib.sha256(sim.height_map().tobytes()).hexdigest()]))
 """
 
 
 def _run_here(sim) -> list:
     sim.reset(7, PARTITION)
-    vols = [sim.execute(*a).volume.hex() for a in ACTIONS]
+    vols = [execute_action(sim, *a).volume.hex() for a in ACTIONS]
     return [vols, hashlib.sha256(sim.height_map().tobytes()).hexdigest()]
 
 
@@ -66,10 +68,10 @@ def test_another_process_gives_bit_identical_volumes_and_terrain(sim):
 def test_a_scoop_elsewhere_first_does_not_change_an_actions_outcome(sim, spec):
     target, elsewhere = (0.12, 0.06, 0.0, 0.06, "hard"), (-0.2, -0.1, 3.14159, 0.07, "soft")
     sim.reset(4, spec)
-    alone = sim.execute(*target)
+    alone = execute_action(sim, *target)
     sim.reset(4, spec)
-    first = sim.execute(*elsewhere)
-    after = sim.execute(*target)
+    first = execute_action(sim, *elsewhere)
+    after = execute_action(sim, *target)
     assert first.reached_depth > 0.01  # the first scoop really dug
     assert after.volume == alone.volume
     assert after.material_volumes == alone.material_volumes
@@ -121,7 +123,7 @@ def test_a_rock_scoop_holds_the_visible_stones_its_bowl_met(sim):
         for behind in (0.0, 0.02):
             sim.reset(3, ROCK)
             g = sim.terrain.grains
-            res = sim.execute(float(g.x[i] - behind), float(g.y[i]), 0.0, 0.06, "hard")
+            res = execute_action(sim, float(g.x[i] - behind), float(g.y[i]), 0.0, 0.06, "hard")
             held_before_measure = float(sim.last_event().material_volumes.sum())
             gone = np.nonzero(~g.present)[0]
             # what the bowl held when it left the soil is exactly whole stones it took away

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim import bowl
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.soil import HEAP_FACTOR
@@ -30,7 +31,9 @@ def scoops(sim, spec, yaw, depth, stiffness, x=0.0, y=0.0):
     out = []
     for s in SEEDS:
         sim.reset(s, spec)
-        out.append(sim.execute(x - 0.03 * math.cos(yaw), y - 0.03 * math.sin(yaw), yaw, depth, stiffness))
+        out.append(
+            execute_action(sim, x - 0.03 * math.cos(yaw), y - 0.03 * math.sin(yaw), yaw, depth, stiffness)
+        )
     return out
 
 
@@ -103,7 +106,7 @@ def test_volumes_stay_within_the_scoops_capacity_on_random_terrains(sim):
     for s in range(3):
         sim.reset(s)
         for _ in range(2):
-            r = sim.execute(rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.integers(8) * math.pi / 4,
+            r = execute_action(sim, rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.integers(8) * math.pi / 4,
                             rng.uniform(0.03, 0.08), int(rng.integers(2)))  # fmt: skip
             assert 0.0 <= r.volume <= MAX_HELD
             assert r.volume_at_lift <= bowl.VOLUME + MAX_HELD
@@ -121,7 +124,7 @@ def test_sand_pushed_onto_a_cardboard_sheet_stays_sand_and_the_sheet_stays_flat(
         sim.reset(s, spec)
         t = sim.terrain
         level0 = float(t.height[t.upper_a == sheet].max())
-        results = [sim.execute(-0.045, y, math.pi / 2, 0.05, "hard") for y in (-0.15, -0.1)]
+        results = [execute_action(sim, -0.045, y, math.pi / 2, 0.05, "hard") for y in (-0.15, -0.1)]
         bare = t.upper_a == sheet
         covered = (t.lower == sheet) & ~bare
         level = np.concatenate([t.height[bare], t.interface[covered]])
@@ -141,7 +144,7 @@ def test_rock_stones_as_wide_as_the_scoop_are_caught_whole_now_and_then(sim):
     for s in SEEDS:
         sim.reset(s, {"composition": "single", "materials": ["Rock"], **FLAT})
         for _ in range(12):
-            r = sim.execute(rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.integers(8) * math.pi / 4,
+            r = execute_action(sim, rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.integers(8) * math.pi / 4,
                             rng.uniform(0.04, 0.08), int(rng.integers(2)))  # fmt: skip
             vols.append(r.volume)
     caught = [v for v in vols if v > 0.0]

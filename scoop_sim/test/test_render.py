@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim.cell import CELL
 
 
@@ -40,7 +41,7 @@ def test_scoop_changes_the_next_image_and_measurement_view_shows_the_load(sim):
     sim.reset(0, {"composition": "single", "materials": ["Sand"], "features": [], "base_height": 0.08})
     _, before = sim.render()
     _, empty = sim.render_measurement()
-    res = sim.execute(0.0, 0.0, 0.0, 0.05, "hard")
+    res = execute_action(sim, 0.0, 0.0, 0.0, 0.05, "hard")
     assert res.volume > 20e-6
     _, after = sim.render()
     changed = np.abs(after - before) > 0.005

@@ -2,8 +2,8 @@
 
 Run (after ``source tools/env.sh``)::
 
-    python -m scoop_planner.bench_trajectory              # 60 random grid actions
-    python -m scoop_planner.bench_trajectory --actions 200 --seed 1
+    python -m scoop_experiments.bench_trajectory              # 60 random grid actions
+    python -m scoop_experiments.bench_trajectory --actions 200 --seed 1
 
 Prints the analytic IK time (all 8 solutions, and nearest-in-limits), batched FK time, and
 for the same random actions of the paper's deployment grid (15 x 12 positions, 8 yaws, 4

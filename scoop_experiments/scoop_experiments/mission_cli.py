@@ -25,8 +25,22 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from scoop_model.cli_args import finite_or_none
+from scoop_bringup.graph_spec import load_graph
+from scoop_bringup.launch_cli import resolve_graph
+from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
+from scoop_experiments.closed_loop import closed_loop_terrains
+from scoop_model.cli_args import finite_or_none, float_in, int_in
+from scoop_model.model_io import model_paths
+from scoop_model.scoring_node import default_model_path
+from scoop_msgs.action import CollectSample
+from scoop_msgs.msg import ScoopOutcome
+from scoop_msgs.srv import CaptureObservation, ResetTerrain
+from scoop_perception.tray_geometry import tray_to_pixel
+from scoop_planner.conversions import observation_arrays
+from scoop_planner.decision import POLICIES
+from scoop_planner.errors import PlannerError
 from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
+from scoop_planner.mission_record import new_mission_id, validate_mission_id
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
 CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's result ...
@@ -38,17 +52,11 @@ GOAL_ANSWER_S = 15.0  # a goal unanswered this long is sent again (same mission_
 
 def default_model_exists() -> bool:
     """Whether scoop_model's committed default model (header and weights) is installed."""
-    try:
-        from scoop_model.model_io import model_paths
-        from scoop_model.scoring_node import default_model_path
-    except ImportError:
-        return False
     return all(p.is_file() for p in model_paths(default_model_path()))
 
 
 def terrain_spec(seed: int) -> dict:
     """The held-out test terrain ``seed`` (mod 15) as a ResetTerrain spec."""
-    from scoop_planner.closed_loop import closed_loop_terrains
 
     specs = closed_loop_terrains(0)
     return specs[seed % len(specs)]
@@ -63,8 +71,6 @@ def draw_attempts(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib import cm, colors
-
-    from scoop_perception.tray_geometry import tray_to_pixel
 
     fig, ax = plt.subplots(figsize=(8, 6.2))
     ax.imshow(rgb)
@@ -116,8 +122,6 @@ def format_attempt(o) -> str:
 
 def mission_id_arg(text: str) -> str:
     """argparse type of ``--mission-id``: empty (a new id) or a valid record name."""
-    from scoop_planner.errors import PlannerError
-    from scoop_planner.mission_record import validate_mission_id
 
     if not text:
         return text
@@ -129,9 +133,6 @@ def mission_id_arg(text: str) -> str:
 
 def parser() -> argparse.ArgumentParser:
     """scoop_mission's flags; every value is checked here, before anything is started or written."""
-    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID
-    from scoop_model.cli_args import float_in, int_in
-    from scoop_planner.decision import POLICIES
 
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
@@ -183,7 +184,6 @@ def parser() -> argparse.ArgumentParser:
 def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = None) -> int:
     """The ROS domain: --domain-id; with --no-graph the running graph's ($ROS_DOMAIN_ID, as
     scoop_launch); else one picked from the pid for the graph this command starts."""
-    from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID
 
     env = os.environ if environ is None else environ
     if args.domain_id is not None:
@@ -196,7 +196,6 @@ def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = No
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
-    from scoop_bringup.supervisor import MAX_DOMAIN_ID, graph_environment
 
     try:
         domain = mission_domain(args)
@@ -218,10 +217,6 @@ def main(argv: list[str] | None = None) -> int:
 
     supervisor = None
     if not args.no_graph:
-        from scoop_bringup.graph_spec import load_graph
-        from scoop_bringup.launch_cli import resolve_graph
-        from scoop_bringup.supervisor import Supervisor
-
         specs = load_graph(resolve_graph(args.graph))
         for spec in specs:
             if spec.executable == "mission_node":
@@ -239,8 +234,6 @@ def main(argv: list[str] | None = None) -> int:
         if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
             os.environ[k] = v
     if not args.mission_id:  # named here, so the mission can be resumed if its node dies
-        from scoop_planner.mission_record import new_mission_id
-
         args.mission_id = new_mission_id()
     try:
         return _run(args, out, domain, supervisor)
@@ -297,11 +290,6 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
     from rclpy.action import ActionClient
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
-
-    from scoop_msgs.action import CollectSample
-    from scoop_msgs.msg import ScoopOutcome
-    from scoop_msgs.srv import CaptureObservation, ResetTerrain
-    from scoop_planner.conversions import observation_arrays
 
     interrupted = threading.Event()  # Ctrl-C / SIGTERM: cancel the mission, wait for it, stop the graph
 

@@ -4,9 +4,9 @@ Used by the closed-loop and decision-latency benchmarks to run the mission loop
 (scoop_planner.mission) without a ROS graph: the decision code is the same, only the
 transport differs. Observations come from ``ScoopSim.render()``; patches and height maps from
 scoop_perception's ``PatchExtractor`` (what ``/scoop_patches`` runs); scores from
-scoop_model's ``Scorer`` (what ``/scoop_scorer`` runs); the scoop from ``ScoopSim.execute``
-(the simulator's own scoop path, which follows the same paper geometry as the trajectory
-node); the volume is what the simulated scoop holds at the measuring pose (the depth-based
+scoop_model's ``Scorer`` (what ``/scoop_scorer`` runs); the scoop's tool motion from
+``scoop_planner.scoop_motion`` (the trajectory node's paper geometry and speed caps), executed
+by ``ScoopSim.execute``; the volume is what the simulated scoop holds at the measuring pose (the depth-based
 measurement of ``/scoop_volume`` is not in this loop). Imports no rclpy.
 """
 
@@ -18,6 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from scoop_model.scoring import ScoreRequest
+from scoop_perception.observation import Observation as PerceptionObservation
+from scoop_perception.patch_service import PatchExtractor
 from scoop_planner.action_grid import ActionGrid
 from scoop_planner.mission import (
     Action,
@@ -30,6 +33,7 @@ from scoop_planner.mission import (
     StageError,
     SupportSet,
 )
+from scoop_planner.scoop_motion import execute_action
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 _ids = itertools.count()
@@ -48,8 +52,6 @@ class SimPorts:
     """MissionPorts over a ScoopSim, a PatchExtractor and a Scorer (any may be None if unused)."""
 
     def __init__(self, sim: Any, scorer: Any = None, model: str = "", extractor: Any = None) -> None:
-        from scoop_perception.patch_service import PatchExtractor
-
         self.sim = sim
         self.scorer = scorer
         self.model = model
@@ -58,8 +60,6 @@ class SimPorts:
         self.sim_seconds = 0.0
 
     def observe(self) -> Observation:
-        from scoop_perception.observation import Observation as PerceptionObservation
-
         rgb, depth = self.sim.render()
         obs = PerceptionObservation(
             observation_id=f"sim-{next(_ids)}",
@@ -82,8 +82,6 @@ class SimPorts:
     def score(
         self, observation: Observation, patches: Patches, grid: ActionGrid, support: SupportSet
     ) -> Posterior:
-        from scoop_model.scoring import ScoreRequest
-
         if self.scorer is None:
             raise StageError(
                 MissionCode.SCORING_FAILED, "no model is loaded (codega-ucb and greedy need one)"
@@ -112,13 +110,14 @@ class SimPorts:
         return height_map_from_cells(hm.heights, hm.grid.x_min, hm.grid.y_min, hm.grid.resolution)
 
     def plan(self, action: Action, surface_z: float) -> PlanResult:
-        # The simulator plans its own scoop path; reachability failures come back from execute.
+        # The scoop's tool motion is planned when it is executed (scoop_motion.execute_action);
+        # reachability failures come back from the simulator.
         return PlanResult(True, plan=action)
 
     def execute(self, plan: Any, action: Action) -> ExecutionReport:
         try:
-            self.last_result = self.sim.execute(
-                action.x, action.y, action.yaw, action.depth, int(action.stiffness)
+            self.last_result = execute_action(
+                self.sim, action.x, action.y, action.yaw, action.depth, int(action.stiffness)
             )
         except Exception as err:
             self.last_result = None

@@ -13,8 +13,8 @@ actions; ``mean`` is the mean volume in cm^3. Two checks run the first action on
 terrain (same seed) again: on a fresh copy (``repeat``), and after a scoop 35 cm away
 (``elsewhere``); each reports whether the volume is bit-identical to the first run's.
 
-    python -m scoop_sim.repeat_cv                 # 10 seeds, all materials
-    python -m scoop_sim.repeat_cv --seeds 5 --materials Rock Sand --json out.json
+    python -m scoop_experiments.repeat_cv                 # 10 seeds, all materials
+    python -m scoop_experiments.repeat_cv --seeds 5 --materials Rock Sand --json out.json
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import sys
 import numpy as np
 from tqdm import tqdm
 
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.sim import ScoopSim
 
@@ -50,18 +51,18 @@ def measure(sim: ScoopSim, name: str, seeds: int) -> dict:
     for j, action in enumerate(ACTIONS):
         for s in range(seeds):
             sim.reset(s, _spec(name))
-            by_terrain[j, s] = sim.execute(*action).volume
+            by_terrain[j, s] = execute_action(sim, *action).volume
             if hidden:
                 sim.reset(0, _spec(name))
                 sim.terrain.draw_hidden(1000 + s)
-                by_hidden[j, s] = sim.execute(*action).volume
+                by_hidden[j, s] = execute_action(sim, *action).volume
     sim.reset(0, _spec(name))
-    a = sim.execute(*ACTIONS[0]).volume
+    a = execute_action(sim, *ACTIONS[0]).volume
     sim.reset(0, _spec(name))
-    b = sim.execute(*ACTIONS[0]).volume
+    b = execute_action(sim, *ACTIONS[0]).volume
     sim.reset(0, _spec(name))
-    sim.execute(*FAR)
-    c = sim.execute(*ACTIONS[0]).volume
+    execute_action(sim, *FAR)
+    c = execute_action(sim, *ACTIONS[0]).volume
     return {
         "material": name,
         "mean_cm3": float(by_terrain.mean() * 1e6),
@@ -73,7 +74,9 @@ def measure(sim: ScoopSim, name: str, seeds: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m scoop_sim.repeat_cv", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m scoop_experiments.repeat_cv", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("--seeds", type=int, default=10, help="seeds per material and column (>= 2)")
     ap.add_argument("--materials", nargs="*", default=None, help="materials (default: every scoopable one)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")

@@ -26,10 +26,10 @@ from scoop_arm_driver.retract import retract_schedule
 from scoop_arm_driver.stream_clock import FREE_PHASES, StreamClock
 from scoop_arm_driver.trajectory_stream import StreamSchedule
 from scoop_planner.measure_move import plan_to_measure
+from scoop_planner.scoop_motion import PHASE_CLOSE, PHASE_TO_MEASURE, scoop_trajectory
 from scoop_sim.cell import CELL
 from scoop_sim.impedance import HARD, SOFT
 from scoop_sim.sim import Q_READY, ScoopSim
-from scoop_sim.trajectory import PHASE_CLOSE, PHASE_TO_MEASURE, scoop_trajectory
 
 pytestmark = pytest.mark.slow
 ROCK = {"composition": "single", "materials": ["Rock"]}
@@ -45,6 +45,13 @@ PERIOD = 0.008  # s, target updates (2 physics steps; the driver streams at 100 
 MAX_FORCE, MAX_TRACKING_ERROR, MEASURE_MOVE_FORCE = 80.0, 0.15, 160.0
 SLOWDOWN_ERROR, STOP_ERROR, STALL_TIMEOUT = 0.04, 0.08, 5.0
 SETTLE_TOLERANCE, SETTLE_ANGLE, SETTLE_TIME = 0.01, 0.03, 2.0
+
+
+@pytest.fixture(scope="module")
+def sim() -> ScoopSim:
+    s = ScoopSim(width=160, height=120, seed=0)
+    yield s
+    s.close()
 
 
 def _pose7(T: np.ndarray) -> np.ndarray:
@@ -112,10 +119,7 @@ def _scoop_schedule(sim: ScoopSim, action: tuple[float, float, float, float]) ->
     phases = traj.phases[keep]
     dt = np.diff(traj.times[keep])
     dt[phases[1:] == PHASE_CLOSE] *= CLOSING_STRETCH
-    T = np.zeros((int(keep.sum()), 4, 4))
-    T[:, :3, :3] = traj.rotations[np.nonzero(keep)[0]].as_matrix()
-    T[:, :3, 3], T[:, 3, 3] = traj.positions[keep], 1.0
-    base = np.linalg.inv(sim.T_tray_base) @ T
+    base = np.linalg.inv(sim.T_tray_base) @ traj.T_tray_tool[keep]
     poses = np.array([_pose7(P) for P in base])
     return StreamSchedule(np.concatenate([[0.0], np.cumsum(dt)]), poses, phases)
 

@@ -19,11 +19,17 @@ import time
 
 import numpy as np
 
+from scoop_experiments.sim_ports import SimPorts
+from scoop_model.deep_gp import DeepGP
+from scoop_model.features import Architecture, InputScaling
+from scoop_model.model_io import LoadedModel, load_model
+from scoop_model.scoring import Scorer
+from scoop_model.scoring_node import default_model_path
 from scoop_planner.action_grid import ActionGrid, deployment_grid
 from scoop_planner.decision import rank_actions
 from scoop_planner.mission import Mission, SupportSet, validate_goal
-from scoop_planner.sim_ports import SimPorts
 from scoop_planner.vol_max import swept_intersection
+from scoop_sim.sim import ScoopSim
 
 
 def _time(fn, repeats: int) -> tuple[float, float]:
@@ -38,17 +44,10 @@ def _time(fn, repeats: int) -> tuple[float, float]:
 
 
 def _scorer(model_path: str):
-    from scoop_model.model_io import LoadedModel, load_model
-    from scoop_model.scoring import Scorer
-    from scoop_model.scoring_node import default_model_path
-
     try:
         model = load_model(model_path or default_model_path())
         note = f"model {model.name} ({model.method})"
     except Exception as err:
-        from scoop_model.deep_gp import DeepGP
-        from scoop_model.features import Architecture, InputScaling
-
         module = DeepGP(Architecture(), InputScaling()).eval()
         model = LoadedModel("untrained", "codega", {}, module)
         note = f"UNTRAINED DeepGP of the default architecture (no model: {err})"
@@ -73,8 +72,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import torch
-
-    from scoop_sim.sim import ScoopSim
 
     grid = deployment_grid()
     naive = _per_action_grid(grid)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from scoop_model import collect
-from scoop_model.collect import main, parser
+from scoop_experiments import collect
+from scoop_experiments.collect import main, parser
 
 
 @pytest.mark.parametrize(

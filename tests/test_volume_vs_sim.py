@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from scoop_perception.volume import EmptyScoopReference, ScoopOpening, measure_volume
-
-sim_module = pytest.importorskip("scoop_sim.sim")
-bowl = pytest.importorskip("scoop_sim.bowl")
-sim_materials = pytest.importorskip("scoop_sim.materials")
+from scoop_planner.scoop_motion import execute_action
+from scoop_sim import bowl
+from scoop_sim import materials as sim_materials
+from scoop_sim import sim as sim_module
 
 pytestmark = pytest.mark.slow
 
@@ -53,7 +53,7 @@ def test_measured_volume_matches_the_simulators_ground_truth(sim) -> None:
         for _ in range(SCOOPS_PER_MATERIAL):
             yaw = int(rng.integers(8)) * math.pi / 4
             x, y = rng.uniform(-0.15, 0.15), rng.uniform(-0.08, 0.08)
-            res = sim.execute(x, y, yaw, float(rng.uniform(0.03, 0.08)), int(rng.integers(2)))
+            res = execute_action(sim, x, y, yaw, float(rng.uniform(0.03, 0.08)), int(rng.integers(2)))
             pairs.append((material, res.volume, _measure(sim, reference)))
     counted = [(m, t, v) for m, t, v in pairs if t > MIN_VOLUME]
     report = ", ".join(f"{m}: {t * 1e6:.1f} vs {v * 1e6:.1f}" for m, t, v in pairs)
@@ -74,6 +74,6 @@ def test_an_empty_scoop_reads_zero(sim) -> None:
     reference = EmptyScoopReference.from_frames(
         [empty], sim.intrinsics, sim.T_tray_camera, sim.measure_pose(), opening
     )
-    res = sim.execute(0.0, 0.0, 0.0, 0.06, "hard")
+    res = execute_action(sim, 0.0, 0.0, 0.0, 0.06, "hard")
     assert res.volume < 1e-6
     assert _measure(sim, reference) < 1e-6

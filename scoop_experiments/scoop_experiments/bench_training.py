@@ -1,6 +1,6 @@
 """Benchmark: full CoDeGa training on a 51 x 100 database on the CPU (target < 30 min, 2 cores).
 
-Usage: python scoop_model/benchmarks/bench_training.py [--data DB] [--threads 2] [--seed 0]
+Usage: python -m scoop_experiments.bench_training [--data DB] [--threads 2] [--seed 0]
 Without --data it trains on the synthetic family at the paper's size (51 terrains: 8 Single,
 25 Partition, 18 Mixture, 100 scoops each, 4x32x32 patches): the same tensor sizes as the
 simulated database, so the same cost per epoch. Prints the wall time of every stage.

@@ -7,7 +7,7 @@ attempt) and prints how each was answered (scored or BUSY; none may go unanswere
 latency from sending to the answer (min / median / max, per answer kind) and the scorer's
 resident memory before and after the burst, and its peak.
 
-    python -m scoop_model.scoring_load_bench [--requests 50] [--max-pending 16] [--domain-id 77]
+    python -m scoop_experiments.scoring_load_bench [--requests 50] [--max-pending 16] [--domain-id 77]
 """
 
 from __future__ import annotations
@@ -21,8 +21,12 @@ import time
 
 import numpy as np
 
-from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_bringup.graph_spec import load_graph
+from scoop_bringup.supervisor import MAX_DOMAIN_ID, Supervisor, graph_environment
 from scoop_model.cli_args import float_in, int_in
+from scoop_model.conversions import request_to_msg
+from scoop_model.scoring import ScoreRequest
+from scoop_msgs.srv import ScoreActions
 
 N_PATCHES = 1440  # distinct (x, y, yaw) starts of the mission's action grid
 PER_PATCH = 8  # 4 depths x 2 stiffnesses
@@ -40,8 +44,6 @@ def rss_mb(pid: int) -> tuple[float, float]:
 
 def full_grid_request(seed: int):
     """One ScoreActions request the size of the mission's: all grid candidates, 5 support scoops."""
-    from scoop_model.conversions import request_to_msg
-    from scoop_model.scoring import ScoreRequest
 
     rng = np.random.default_rng(seed)
     patches = rng.uniform(0.0, 1.0, (N_PATCHES, 4, 32, 32)).astype(np.float32)
@@ -77,10 +79,6 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    from scoop_bringup.graph_spec import load_graph
-    from scoop_bringup.supervisor import Supervisor, graph_environment
-    from scoop_msgs.srv import ScoreActions
 
     env = graph_environment(args.domain_id)
     spec = {

@@ -1,6 +1,6 @@
 """Benchmark: observation to scores for the full 11,520-action grid, against the naive pipeline.
 
-Usage: python scoop_model/benchmarks/bench_scoring.py [--model PATH] [--threads 2] [--repeats 5]
+Usage: python -m scoop_experiments.bench_scoring [--model PATH] [--threads 2] [--repeats 5]
 
 Both pipelines start from the same 640x480 RGB-D observation and a 5-scoop support set:
 - ours: extract the 1,440 distinct (x, y, yaw) patches, CNN once per patch, heads + GP on

@@ -4,7 +4,7 @@ Prints the time of the vectorised ``extract_patches`` (one remap over stacked ma
 of a naive loop (one ``cv2.warpAffine`` per patch on the same pre-filled image), measured
 in the same run, their ratio, and the largest difference between the two results.
 
-Usage: ``python -m scoop_perception.benchmark [--repeats 20]``
+Usage: ``python -m scoop_experiments.perception_benchmark [--repeats 20]``
 """
 
 from __future__ import annotations

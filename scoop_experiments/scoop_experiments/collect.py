@@ -31,6 +31,11 @@ from tqdm import tqdm
 from scoop_model.cli_args import int_in
 from scoop_model.dataset import file_metadata, make_row, write_table
 from scoop_model.terrain_plans import TerrainPlan, held_out_plans, offline_plans
+from scoop_perception.tray_geometry import tray_to_pixel
+from scoop_planner.scoop_motion import InvalidScoopActionError, execute_action
+from scoop_sim.errors import InvalidActionError, UnreachableError
+from scoop_sim.materials import MATERIAL_NAMES, NOVEL_MATERIALS, TRAINING_MATERIALS
+from scoop_sim.sim import ScoopSim
 
 X_RANGE = (-0.35, 0.35)  # m, scoop starts kept clear of the tray walls
 Y_RANGE = (-0.20, 0.20)
@@ -40,8 +45,6 @@ MAX_DRAWS_PER_SCOOP = 20
 
 
 def plans_for(db: str, seed: int) -> list[TerrainPlan]:
-    from scoop_sim.materials import NOVEL_MATERIALS, TRAINING_MATERIALS
-
     if db == "offline":
         return offline_plans(list(TRAINING_MATERIALS), seed)
     if db == "test":
@@ -67,15 +70,12 @@ _SIM = None
 def _sim(width: int, height: int):
     global _SIM
     if _SIM is None:
-        from scoop_sim.sim import ScoopSim
-
         _SIM = ScoopSim(width=width, height=height, seed=0)
     return _SIM
 
 
 def exposed_material(sim, x: float, y: float) -> str | None:
     """The material exposed at the grid cell under tray point (x, y) (the larger share of a mix)."""
-    from scoop_sim.materials import MATERIAL_NAMES
 
     iy, ix = sim.terrain.index_of(x, y)
     win = (slice(int(iy), int(iy) + 1), slice(int(ix), int(ix) + 1))
@@ -92,8 +92,6 @@ def scoop_material(result, exposed: str | None) -> str | None:
 
 def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[int, int, float]:
     """Collect one terrain; returns (terrain_id, scoops, seconds)."""
-    from scoop_perception.tray_geometry import tray_to_pixel
-    from scoop_sim.errors import InvalidActionError, UnreachableError
 
     plan, scoops, seed, out, width, height = job
     t0 = time.perf_counter()
@@ -114,8 +112,8 @@ def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[i
             z = float(sim.surface_height(x, y))
             exposed = exposed_material(sim, x, y)
             try:
-                result = sim.execute(x, y, yaw, depth, stiffness)
-            except (UnreachableError, InvalidActionError):
+                result = execute_action(sim, x, y, yaw, depth, stiffness)
+            except (UnreachableError, InvalidActionError, InvalidScoopActionError):
                 continue
             break
         else:
@@ -168,7 +166,6 @@ def terrain_indices(text: str) -> list[int]:
 
 
 def parser() -> argparse.ArgumentParser:
-
     ap = argparse.ArgumentParser(
         prog="scoop_collect", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -1,10 +1,10 @@
 """Benchmark of the simulator: wall time per scoop (fast path and full cycle) and real-time factor.
 
 Run (in the workspace environment):
-    python -m scoop_sim.benchmark                 # 8 scoops each on random terrains
-    python -m scoop_sim.benchmark --scoops 20 --seed 3
+    python -m scoop_experiments.sim_benchmark                 # 8 scoops each on random terrains
+    python -m scoop_experiments.sim_benchmark --scoops 20 --seed 3
 
-Fast path: ScoopSim.execute(..., full_cycle=False): the arm is put at the scoop start and only
+Fast path: execute_action(sim, ..., full_cycle=False): the arm is put at the scoop start and only
 the scoop itself (penetrate, drag, close, lift) runs through the controller and soil model.
 Full cycle: approach from the parked pose, scoop, lift and transfer to the measuring pose, all
 through the controller. Real-time factor = simulated seconds / wall seconds.
@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from scoop_planner.scoop_motion import execute_action
 from scoop_sim.errors import UnreachableError
 from scoop_sim.sim import ScoopSim
 
@@ -37,7 +38,7 @@ def _run(
         )
         t0 = time.perf_counter()
         try:
-            res = sim.execute(*action, full_cycle=full_cycle)
+            res = execute_action(sim, *action, full_cycle=full_cycle)
         except UnreachableError:
             continue
         walls.append(time.perf_counter() - t0)

@@ -23,7 +23,7 @@ Terrains run in ``--jobs`` processes; every finished trial is appended (fsync'd)
 resumes from there.
 
 Each mission is the mission loop of the mission node (scoop_planner.mission) with in-process
-ports (scoop_planner.sim_ports). Writes ``scoop_planner/results/closed_loop.{json,md}``.
+ports (scoop_experiments.sim_ports). Writes ``scoop_experiments/results/closed_loop.{json,md}``.
 
     scoop_closed_loop [--terrains 15] [--trials 3] [--budget 20] [--b-samples 100]
                       [--policies codega-ucb greedy vol-max random] [--model PATH]
@@ -45,10 +45,18 @@ from pathlib import Path
 
 import numpy as np
 
+from scoop_experiments.sim_ports import SimPorts
+from scoop_model.cli_args import int_in
+from scoop_model.model_io import load_model
+from scoop_model.scoring import Scorer
+from scoop_model.scoring_node import default_model_path
+from scoop_model.terrain_plans import MIN_SCOOPABLE_B, held_out_plans, left_out_by_paper
 from scoop_planner.action_grid import deployment_grid
 from scoop_planner.decision import POLICIES
 from scoop_planner.mission import Mission, validate_goal
-from scoop_planner.sim_ports import SimPorts
+from scoop_planner.scoop_motion import execute_action
+from scoop_sim.materials import NOVEL_MATERIALS, TRAINING_MATERIALS
+from scoop_sim.sim import ScoopSim
 
 PAPER_TABLE_III = {  # physical deployment, 15 terrains x 3 trials, budget 20
     "codega-ucb": {"avg_attempts": 3.1, "success_rate": 1.0},
@@ -84,8 +92,6 @@ class Trial:
 
 def closed_loop_terrains(seed: int = 0) -> list[dict]:
     """The 15 closed-loop test terrains as simulator specs (composition in lower case)."""
-    from scoop_model.terrain_plans import held_out_plans, left_out_by_paper
-    from scoop_sim.materials import NOVEL_MATERIALS, TRAINING_MATERIALS
 
     plans = held_out_plans(list(NOVEL_MATERIALS), list(TRAINING_MATERIALS), seed=seed)
     specs = []
@@ -103,7 +109,7 @@ def threshold_for(sim, spec: dict, seed: int, grid, samples: int, rng: np.random
     for index in rng.choice(len(grid), size=samples, replace=False):
         x, y, yaw, depth, stiffness = grid.action(int(index))
         try:
-            volumes.append(sim.execute(x, y, yaw, depth, stiffness).volume)
+            volumes.append(execute_action(sim, x, y, yaw, depth, stiffness).volume)
         except Exception:
             continue
     k = max(1, math.ceil(len(volumes) / 20))
@@ -112,9 +118,6 @@ def threshold_for(sim, spec: dict, seed: int, grid, samples: int, rng: np.random
 
 def load_scorer(model_path: str, greedy_model_path: str):
     """A Scorer with the CoDeGa model (default name) and, if given, the non-adaptive model 'greedy'."""
-    from scoop_model.model_io import load_model
-    from scoop_model.scoring import Scorer
-    from scoop_model.scoring_node import default_model_path
 
     main = load_model(model_path or default_model_path())
     models = {main.name: main}
@@ -303,9 +306,6 @@ def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
     """
     import torch
 
-    from scoop_model.terrain_plans import MIN_SCOOPABLE_B
-    from scoop_sim.sim import ScoopSim
-
     torch.set_num_threads(int(os.environ.get("SCOOP_CLOSED_LOOP_THREADS", "1")))
     log = _trial_log(Path(args.out), ti)
     seeds = {"plan_seed": args.plan_seed, "trial_seed": args.trial_seed}
@@ -372,8 +372,6 @@ def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from scoop_model.cli_args import int_in
-
     ap = argparse.ArgumentParser(prog="scoop_closed_loop", description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--terrains", type=int_in(1, 15), default=15, help="how many of the 15 test terrains (first N)"
@@ -406,8 +404,6 @@ def main(argv: list[str] | None = None) -> int:
         help="results path without suffix; finished trials are kept in OUT.trials/ and a rerun resumes",
     )
     args = ap.parse_args(argv)
-
-    from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 
     specs = closed_loop_terrains(args.plan_seed)[: args.terrains]
     t_all = time.perf_counter()

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from scoop_planner import closed_loop
+from scoop_experiments import closed_loop
 
 pytestmark = pytest.mark.slow
 

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from scoop_planner import mission_cli
-from scoop_planner.mission_cli import main, mission_domain, parser
+from scoop_experiments import mission_cli
+from scoop_experiments.mission_cli import main, mission_domain, parser
 
 
 @pytest.mark.parametrize(
