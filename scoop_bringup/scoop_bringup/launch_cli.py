@@ -7,7 +7,7 @@ import os
 import sys
 
 from scoop_bringup.errors import BringupError
-from scoop_bringup.graph_spec import load_graph
+from scoop_bringup.graph_spec import load_graph, shell_command
 from scoop_bringup.supervisor import (
     DEFAULT_DOMAIN_ID,
     MAX_DOMAIN_ID,
@@ -57,8 +57,6 @@ def main(argv: list[str] | None = None) -> int:
         env = graph_environment(args.domain_id)
         supervisor = Supervisor(specs, env)
         if args.list:
-            from scoop_bringup.graph_spec import shell_command
-
             for spec in specs:
                 print(shell_command(spec))
             return 0

@@ -26,7 +26,9 @@ from typing import Any
 import pytest
 
 from scoop_bringup.graph_spec import load_graph
+from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import Supervisor, graph_environment
+from scoop_msgs.srv import ResetTerrain
 
 _counter = itertools.count()
 
@@ -266,9 +268,6 @@ def sim_mission_nodes(record_dir) -> tuple[list[dict], str]:
     import pytest
     import yaml
 
-    from scoop_bringup.graph_spec import load_graph
-    from scoop_bringup.launch_cli import resolve_graph
-
     path = resolve_graph("sim_mission")
     with open(path) as f:
         nodes = yaml.safe_load(f)["nodes"]
@@ -286,8 +285,6 @@ def sim_mission_nodes(record_dir) -> tuple[list[dict], str]:
 def reset_test_terrain(node, seed: int) -> None:
     """Reset the simulator's tray to a seeded Rock/Sand partition (waits for the service)."""
     import yaml
-
-    from scoop_msgs.srv import ResetTerrain
 
     reset = wait_for_service(node, ResetTerrain, "/scoop_sim/reset_terrain", timeout=120)
     spec = {"composition": "partition", "materials": ["Rock", "Sand"]}

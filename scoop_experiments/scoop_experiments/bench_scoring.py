@@ -26,6 +26,7 @@ from scoop_model.deep_gp import DeepGP
 from scoop_model.features import Architecture, InputScaling
 from scoop_model.model_io import LoadedModel, load_model
 from scoop_model.scoring import Scorer, ScoreRequest
+from scoop_model.scoring_node import default_model_path
 from scoop_perception import cell
 from scoop_perception.patches import PatchSpec, extract_patches
 from scoop_perception.tray_geometry import tray_to_pixel, yaw_tray_to_image
@@ -76,7 +77,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    default = Path(__file__).resolve().parents[1] / "models" / "default.json"
+    default = Path(default_model_path())  # scoop_model's committed default model
     if args.model or default.is_file():
         model = load_model(args.model or default)
     else:
