@@ -46,16 +46,16 @@ from pathlib import Path
 import numpy as np
 
 from scoop_experiments.sim_ports import SimPorts
+from scoop_experiments.terrains import closed_loop_terrains
 from scoop_model.cli_args import int_in
 from scoop_model.model_io import load_model
 from scoop_model.scoring import Scorer
 from scoop_model.scoring_node import default_model_path
-from scoop_model.terrain_plans import MIN_SCOOPABLE_B, held_out_plans, left_out_by_paper
+from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 from scoop_planner.action_grid import deployment_grid
 from scoop_planner.decision import POLICIES
 from scoop_planner.mission import Mission, validate_goal
 from scoop_planner.scoop_motion import execute_action
-from scoop_sim.materials import NOVEL_MATERIALS, TRAINING_MATERIALS
 from scoop_sim.sim import ScoopSim
 
 PAPER_TABLE_III = {  # physical deployment, 15 terrains x 3 trials, budget 20
@@ -88,18 +88,6 @@ class Trial:
     best_volume: float
     code: str
     wall_s: float
-
-
-def closed_loop_terrains(seed: int = 0) -> list[dict]:
-    """The 15 closed-loop test terrains as simulator specs (composition in lower case)."""
-
-    plans = held_out_plans(list(NOVEL_MATERIALS), list(TRAINING_MATERIALS), seed=seed)
-    specs = []
-    for p in plans:
-        if left_out_by_paper(p.composition, p.materials):
-            continue
-        specs.append({"composition": p.composition.lower(), "materials": list(p.materials)})
-    return specs
 
 
 def threshold_for(sim, spec: dict, seed: int, grid, samples: int, rng: np.random.Generator) -> float:

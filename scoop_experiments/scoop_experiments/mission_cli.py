@@ -28,10 +28,8 @@ import yaml
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
-from scoop_experiments.closed_loop import closed_loop_terrains
+from scoop_experiments.terrains import closed_loop_terrains
 from scoop_model.cli_args import finite_or_none, float_in, int_in
-from scoop_model.model_io import model_paths
-from scoop_model.scoring_node import default_model_path
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_msgs.srv import CaptureObservation, ResetTerrain
@@ -52,6 +50,11 @@ GOAL_ANSWER_S = 15.0  # a goal unanswered this long is sent again (same mission_
 
 def default_model_exists() -> bool:
     """Whether scoop_model's committed default model (header and weights) is installed."""
+    # Imported here for start-up time, not for a cycle: these load torch and rclpy (about 4 s
+    # and 300 MB), which a mission with another policy never needs in this process.
+    from scoop_model.model_io import model_paths
+    from scoop_model.scoring_node import default_model_path
+
     return all(p.is_file() for p in model_paths(default_model_path()))
 
 
