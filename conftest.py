@@ -19,12 +19,14 @@ import pytest
 pytest_plugins = ["scoop_bringup.testing"]
 
 for _name in (
+    "scoop_description",
     "scoop_perception",
     "scoop_model",
     "scoop_planner",
     "scoop_arm_driver",
     "scoop_sim",
     "scoop_bringup",
+    "scoop_experiments",
 ):
     importlib.import_module(_name)
 

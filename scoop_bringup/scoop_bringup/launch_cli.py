@@ -7,15 +7,15 @@ import os
 import sys
 
 from scoop_bringup.errors import BringupError
-from scoop_bringup.graph_spec import load_graph
+from scoop_bringup.graph_spec import load_graph, shell_command
 from scoop_bringup.supervisor import (
     DEFAULT_DOMAIN_ID,
     MAX_DOMAIN_ID,
     Supervisor,
+    domain_id_arg,
     graph_environment,
     main_loop,
 )
-from scoop_model.cli_args import int_in
 
 
 def resolve_graph(ref: str) -> str:
@@ -29,7 +29,7 @@ def resolve_graph(ref: str) -> str:
         path = os.path.join(share, candidate)
         if os.path.isfile(path):
             return path
-    graphs = sorted(f[:-5] for f in os.listdir(share) if f.endswith(".yaml") and f != "cell.yaml")
+    graphs = sorted(f[:-5] for f in os.listdir(share) if f.endswith(".yaml"))
     raise BringupError(f"graph '{ref}' is neither a file nor one of scoop_bringup's graphs {graphs}")
 
 
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("graph", help="graph YAML file, or the name of a graph in scoop_bringup/config")
     parser.add_argument(
         "--domain-id",
-        type=int_in(0, MAX_DOMAIN_ID),
+        type=domain_id_arg,
         default=None,
         help=f"ROS_DOMAIN_ID of the graph, 0..{MAX_DOMAIN_ID} (default: $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
     )
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.domain_id is None:
         try:
-            args.domain_id = int_in(0, MAX_DOMAIN_ID)(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
+            args.domain_id = domain_id_arg(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
         except argparse.ArgumentTypeError as exc:
             parser.error(f"$ROS_DOMAIN_ID: {exc}")
     try:
@@ -57,8 +57,6 @@ def main(argv: list[str] | None = None) -> int:
         env = graph_environment(args.domain_id)
         supervisor = Supervisor(specs, env)
         if args.list:
-            from scoop_bringup.graph_spec import shell_command
-
             for spec in specs:
                 print(shell_command(spec))
             return 0

@@ -1,6 +1,6 @@
 """Benchmark: observation to scores for the full 11,520-action grid, against the naive pipeline.
 
-Usage: python scoop_model/benchmarks/bench_scoring.py [--model PATH] [--threads 2] [--repeats 5]
+Usage: python -m scoop_experiments.bench_scoring [--model PATH] [--threads 2] [--repeats 5]
 
 Both pipelines start from the same 640x480 RGB-D observation and a 5-scoop support set:
 - ours: extract the 1,440 distinct (x, y, yaw) patches, CNN once per patch, heads + GP on
@@ -26,6 +26,7 @@ from scoop_model.deep_gp import DeepGP
 from scoop_model.features import Architecture, InputScaling
 from scoop_model.model_io import LoadedModel, load_model
 from scoop_model.scoring import Scorer, ScoreRequest
+from scoop_model.scoring_node import default_model_path
 from scoop_perception import cell
 from scoop_perception.patches import PatchSpec, extract_patches
 from scoop_perception.tray_geometry import tray_to_pixel, yaw_tray_to_image
@@ -76,7 +77,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    default = Path(__file__).resolve().parents[1] / "models" / "default.json"
+    default = Path(default_model_path())  # scoop_model's committed default model
     if args.model or default.is_file():
         model = load_model(args.model or default)
     else:
