@@ -342,7 +342,7 @@ class Terrain:
 
         Nothing visible changes, except, in a Layers terrain, where the top layer ends below the
         surface (the interface). Call before any scoop; used alone to measure how much of an
-        outcome the hidden fields decide (scoop_sim.repeat_cv).
+        outcome the hidden fields decide (scoop_experiments.repeat_cv).
         """
         r_pack, r_jam, r_heap, r_inflow, r_layer = (
             np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 7]).spawn(5)
