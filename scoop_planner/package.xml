@@ -11,11 +11,13 @@
   <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>scoop_model</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>unique_identifier_msgs</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -5,7 +5,8 @@
 # Usage (after `source tools/env.sh`):
 #   scoop_model/results/compare_designs.sh OFFLINE_DB TEST_DB OUT [SEEDS] [VARIANTS] [PATCH_SPEC_JSON]
 # Variants: mean, final, fold-average, final-nocal (calibration fraction 0), and any of them with
-# the suffix -sqrt (--volume-transform sqrt) or -p15 (--patience-mean 15).
+# the suffix -sqrt (--volume-transform sqrt, the default since the simulator measurement), -raw
+# (--volume-transform none: the volume itself) or -p15 (--patience-mean 15).
 set -euo pipefail
 off=$1; test=$2; out=$3; seeds=${4:-"0 1 2"}
 variants=${5:-"mean final fold-average mean-sqrt final-sqrt fold-average-sqrt"}
@@ -20,6 +21,7 @@ for seed in $seeds; do
     flags=(); base=$v
     case $base in *-p15) flags+=(--patience-mean 15); base=${base%-p15};; esac
     case $base in *-sqrt) flags+=(--volume-transform sqrt); base=${base%-sqrt};; esac
+    case $base in *-raw) flags+=(--volume-transform none); base=${base%-raw};; esac
     case $base in *-nocal) flags+=(--calibration-fraction 0); base=${base%-nocal};; esac
     if [ "$base" = mean ]; then flags+=(--method mean); else flags+=(--method codega --kernel-design "$base"); fi
     nice scoop_train "${flags[@]}" "${common[@]}" --seed "$seed" --out "$m"

@@ -98,7 +98,7 @@ class TrainConfig:
     cnp_support: int = 5
     cnp_val_tasks: int = 6
     kernel_design: str = CHOICES["kernel_design"][0]
-    volume_transform: str = CHOICES["volume_transform"][0]
+    volume_transform: str = "sqrt"  # measured on the simulator databases: scoop_model README
     calibration_fraction: float = 0.2
     progress: bool = True
 

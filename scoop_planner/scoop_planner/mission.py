@@ -225,7 +225,9 @@ class MissionPorts(Protocol):
     def measure(self) -> float: ...
 
     # Optional: ``calibrate()`` brings the empty scoop to the measuring pose and records the
-    # volume measurement's empty reference (called before the first scoop of a new mission).
+    # volume measurement's empty reference (called before the first scoop of a new mission);
+    # ``recover()`` brings the scoop from wherever it is to the measuring pose (called before
+    # the first scoop of a resumed mission).
 
 
 # -- goal ------------------------------------------------------------------------------------------
@@ -392,6 +394,16 @@ class Mission:
                 self.ports.calibrate()  # type: ignore[attr-defined]
             except StageError as err:
                 return self._result(err.code, f"empty-scoop calibration failed: {err}")
+        elif self.executed > 0 and hasattr(self.ports, "recover"):
+            # A resumed mission: its node may have died mid-scoop, the scoop still in the tray
+            # (every plan from there collides); it starts again from the measuring pose.
+            self._stage("recovering")
+            try:
+                self.ports.recover()  # type: ignore[attr-defined]
+            except StageError as err:
+                return self._result(
+                    err.code, f"bringing the scoop to the measuring pose to resume failed: {err}"
+                )
         while self.executed < self.goal.max_attempts:
             if self.should_cancel():
                 return self._result(MissionCode.CANCELED, f"cancelled after {self.executed} attempts")

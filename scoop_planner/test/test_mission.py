@@ -319,6 +319,26 @@ def test_calibration_runs_before_the_first_scoop_only_for_a_new_mission():
     assert result.code == MissionCode.MEASUREMENT_FAILED and "not in view" in result.message and not recorded
 
 
+def test_a_resumed_mission_first_brings_the_scoop_to_the_measuring_pose():
+    class Recovering(FakeWorld):
+        def recover(self):
+            self.events.append("recover")
+
+    world = Recovering()
+    _first, recorded = run(world, budget=1)
+    assert "recover" not in world.events  # a new mission starts where the arm is
+    world2 = Recovering()
+    run(world2, budget=2, previous=[r[0] for r in recorded])
+    assert world2.events[0] == "recover" and world2.events.count("recover") == 1
+
+    class Stuck(FakeWorld):
+        def recover(self):
+            raise StageError(MissionCode.EXECUTION_FAILED, "scoop jammed")
+
+    result, again = run(Stuck(), budget=2, previous=[r[0] for r in recorded])
+    assert result.code == MissionCode.EXECUTION_FAILED and "jammed" in result.message and not again
+
+
 def test_goal_validation():
     g = validate_goal(1e-4, 0, "", -1.0, "m")
     assert (g.max_attempts, g.policy, g.gamma) == (20, "codega-ucb", 2.0)

@@ -47,3 +47,55 @@ def test_a_shutdown_ends_the_wait_at_once():
     with pytest.raises(StageError) as err:
         retry_while_busy(lambda left: "busy", lambda a: a == "busy", 30.0, stop, gave_up, (5.0, 5.0))
     assert err.value.code == MissionCode.CANCELED and time.monotonic() - t0 < 1.0
+
+
+class _GoalFuture:
+    def __init__(self, handle=None) -> None:
+        self.handle = handle
+
+    def result(self):
+        return self.handle
+
+
+class _GoalServer:
+    """An action client whose server takes a goal id once; ``lose`` = answers dropped in order."""
+
+    def __init__(self, lose: list[bool], busy: bool = False) -> None:
+        self.lose, self.busy, self.ids, self.accepted_ids = list(lose), busy, [], set()
+
+    def send_goal_async(self, goal, feedback_callback=None, goal_uuid=None):
+        from types import SimpleNamespace
+
+        key = bytes(goal_uuid.uuid)
+        self.ids.append(key)
+        accepted = not self.busy and key not in self.accepted_ids
+        if accepted:
+            self.accepted_ids.add(key)
+        lost = self.lose.pop(0) if self.lose else False
+        return _GoalFuture(None if lost else SimpleNamespace(accepted=accepted, goal_id=goal_uuid))
+
+
+def _wait(future, timeout) -> bool:
+    if future.handle is None:
+        time.sleep(timeout)  # an unanswered request: the caller waits its whole timeout
+    return future.handle is not None
+
+
+def test_a_goal_whose_answer_is_lost_is_sent_again_with_its_id_and_runs_once():
+    from scoop_msgs.action import ExecuteScoop
+    from scoop_planner.mission_ports import send_goal_once
+
+    # Answered at once: one copy.
+    server = _GoalServer([])
+    assert send_goal_once(server, ExecuteScoop, object(), None, _wait).accepted and len(server.ids) == 1
+    # Accepted, answer lost; the copy (same id) is refused as a known id: the goal is followed by its id.
+    server = _GoalServer([True])
+    handle = send_goal_once(server, ExecuteScoop, object(), None, _wait, resend_s=0.01)
+    assert len(server.ids) == 2 and len(set(server.ids)) == 1 and len(server.accepted_ids) == 1
+    assert handle.accepted and bytes(handle.goal_id.uuid) == server.ids[0]
+    # Refused at the first answer (a busy server): refused, not sent again.
+    server = _GoalServer([], busy=True)
+    assert not send_goal_once(server, ExecuteScoop, object(), None, _wait).accepted and len(server.ids) == 1
+    # Never answered: None once the time is spent.
+    server = _GoalServer([True] * 100)
+    assert send_goal_once(server, ExecuteScoop, object(), None, _wait, resend_s=0.01, total_s=0.05) is None
