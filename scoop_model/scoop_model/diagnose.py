@@ -395,11 +395,20 @@ class _ModelOnTask:
         return self.model.predict(*args)
 
 
+def residual_scale(model: LoadedModel, tasks: list[Task]) -> float:
+    """The m^3 unit residuals are reported in: the model's volume std where its target is the
+    volume; for a sqrt-target model (whose std is in m^1.5) the std of the database's volumes."""
+    scaling = model.module.scaling
+    if scaling.volume_transform == "none":
+        return float(scaling.volume_std)
+    return max(float(np.std(np.concatenate([t.volume for t in tasks]))), 1e-12)
+
+
 def diagnose(model: LoadedModel, tasks: list[Task], draws: int = 10, seed: int = 0) -> dict:
     """Every figure of the report (see the module docstring) as a JSON-ready dict."""
     if not tasks:
         raise ModelError("the database holds no terrain")
-    scale = float(model.module.scaling.volume_std)
+    scale = residual_scale(model, tasks)
     feats = [model.encode(t.patches) for t in tasks]
     means = [deep_mean(model, t, f) for t, f in zip(tasks, feats, strict=True)]
     labels = [scoop_labels(t) for t in tasks]

@@ -170,3 +170,19 @@ def test_trial_ranks_follow_the_table_ii_protocol():
     attempts, ranks = diagnose.trial(greedy, task)
     assert attempts == 8 == evaluate.deployment_attempts(greedy, task)
     assert ranks == {"0": 8, "1": 7, "3": 5, "5": 3, "10": None}
+
+
+def test_residuals_of_a_sqrt_target_model_are_in_units_of_the_volume_std():
+    from types import SimpleNamespace
+
+    from scoop_model.features import InputScaling
+
+    tasks = [SimpleNamespace(volume=np.array([0.0, 2e-5, 4e-5])), SimpleNamespace(volume=np.array([6e-5]))]
+    sqrt_model = SimpleNamespace(
+        module=SimpleNamespace(
+            scaling=InputScaling(volume_mean=1e-3, volume_std=2e-3, volume_transform="sqrt")
+        )
+    )
+    assert diagnose.residual_scale(sqrt_model, tasks) == pytest.approx(np.std([0.0, 2e-5, 4e-5, 6e-5]))
+    plain = SimpleNamespace(module=SimpleNamespace(scaling=InputScaling(volume_mean=1e-5, volume_std=3e-5)))
+    assert diagnose.residual_scale(plain, tasks) == pytest.approx(3e-5)
