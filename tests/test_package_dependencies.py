@@ -63,7 +63,14 @@ KEYS = {
 }
 WORKSPACE = set(PYTHON_PACKAGES) | {"scoop_msgs"}
 ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs", "launch", "launch_ros"}
-ROS |= {"rcl_interfaces", "rclpy", "sensor_msgs", "std_msgs", "trajectory_msgs"} | set(PYTHON_PACKAGES)
+ROS |= {
+    "rcl_interfaces",
+    "rclpy",
+    "sensor_msgs",
+    "std_msgs",
+    "trajectory_msgs",
+    "unique_identifier_msgs",
+} | set(PYTHON_PACKAGES)
 ROS.add("scoop_msgs")
 
 

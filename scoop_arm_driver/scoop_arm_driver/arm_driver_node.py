@@ -370,9 +370,10 @@ class ArmDriverNode(Node):
             try:
                 finish(value)
             except Exception:
-                # the node is shutting down (SIGINT mid-scoop): its executor is gone and nobody
-                # awaits the result; anything else is a defect and surfaces
-                if rclpy.ok(context=self.context):
+                # the node is shutting down (SIGINT mid-scoop): its executor is gone (or going:
+                # rclpy's wake-up guard is None once shut down) and nobody awaits the result;
+                # anything else is a defect and surfaces
+                if rclpy.ok(context=self.context) and not self.stopping.is_set():
                     raise
 
         threading.Thread(target=work, name="execute_scoop", daemon=True).start()

@@ -318,7 +318,8 @@ class Mission:
             local feasibility check), how many distinct paths may be screened; screened-out actions
             are skipped without a planning request.
         swept_model: geometry of Vol-Max.
-        calibrate: call ``ports.calibrate()`` before the first scoop of a new mission (not on resume).
+        calibrate: call ``ports.calibrate()`` before the first scoop of a new mission, and
+            ``ports.recover()`` (where the ports have it) before the first scoop of a resumed one.
         rng: the random policy's generator; default: seeded from the mission id (so a mission's
             random order depends on nothing but its id).
     """
@@ -394,7 +395,7 @@ class Mission:
                 self.ports.calibrate()  # type: ignore[attr-defined]
             except StageError as err:
                 return self._result(err.code, f"empty-scoop calibration failed: {err}")
-        elif self.executed > 0 and hasattr(self.ports, "recover"):
+        elif self.calibrate and self.executed > 0 and hasattr(self.ports, "recover"):
             # A resumed mission: its node may have died mid-scoop, the scoop still in the tray
             # (every plan from there collides); it starts again from the measuring pose.
             self._stage("recovering")

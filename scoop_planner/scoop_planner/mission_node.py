@@ -101,7 +101,8 @@ class MissionNode(Node):
             True,
             _describe(
                 "move the empty scoop to the measuring pose and calibrate the volume measurement "
-                "before a new mission's first scoop"
+                "before a new mission's first scoop; a resumed mission's scoop is moved to the "
+                "measuring pose first (its node may have died mid-scoop)"
             ),
         )
         p("default_policy", "codega-ucb", _describe(f"policy of goals that name none: {', '.join(POLICIES)}"))

@@ -321,21 +321,28 @@ def test_calibration_runs_before_the_first_scoop_only_for_a_new_mission():
 
 def test_a_resumed_mission_first_brings_the_scoop_to_the_measuring_pose():
     class Recovering(FakeWorld):
+        def calibrate(self):
+            self.events.append("calibrate")
+
         def recover(self):
             self.events.append("recover")
 
     world = Recovering()
-    _first, recorded = run(world, budget=1)
-    assert "recover" not in world.events  # a new mission starts where the arm is
+    _first, recorded = run(world, budget=1, calibrate=True)
+    assert "recover" not in world.events and world.events[0] == "calibrate"  # new: calibrated there
     world2 = Recovering()
-    run(world2, budget=2, previous=[r[0] for r in recorded])
+    run(world2, budget=2, previous=[r[0] for r in recorded], calibrate=True)
     assert world2.events[0] == "recover" and world2.events.count("recover") == 1
+    assert "calibrate" not in world2.events
+    world3 = Recovering()  # calibrate_on_start off: the arm is left where it is
+    run(world3, budget=2, previous=[r[0] for r in recorded])
+    assert "recover" not in world3.events
 
     class Stuck(FakeWorld):
         def recover(self):
             raise StageError(MissionCode.EXECUTION_FAILED, "scoop jammed")
 
-    result, again = run(Stuck(), budget=2, previous=[r[0] for r in recorded])
+    result, again = run(Stuck(), budget=2, previous=[r[0] for r in recorded], calibrate=True)
     assert result.code == MissionCode.EXECUTION_FAILED and "jammed" in result.message and not again
 
 
