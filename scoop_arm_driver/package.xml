@@ -17,6 +17,8 @@
   <test_depend>scoop_planner</test_depend>
   <test_depend>scoop_bringup</test_depend>
   <test_depend>action_msgs</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-yaml</test_depend>
 

@@ -66,6 +66,7 @@ ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs
 ROS |= {
     "rcl_interfaces",
     "rclpy",
+    "rosgraph_msgs",
     "sensor_msgs",
     "std_msgs",
     "trajectory_msgs",

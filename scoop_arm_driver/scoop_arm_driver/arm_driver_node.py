@@ -14,7 +14,10 @@ only (so the same node drives the simulator and a real UR5e):
    the arm: in free space it slows between ``slowdown_error`` and ``stop_error`` of tracking
    error, and before the scoop enters the soil it holds until the arm is within
    ``settle_tolerance`` of the surface pose (at most ``settle_time``); an arm that does not
-   catch up within ``stall_timeout`` ends TRACKING_ERROR;
+   catch up within ``stall_timeout`` ends TRACKING_ERROR. The schedule runs on the node's
+   clock: wall time on the real arm, the simulator's /clock with ``use_sim_time:=true`` (a
+   simulator slower than real time then does not leave the tool behind its target: in the
+   soil that lag is force, and a loaded machine tripped the force limit);
 3. on a force or tracking-error violation, or a cancel, retracts straight up from the
    measured pose with ``transfer_stiffness`` (a soft scoop jammed in the soil is pulled out
    with the hard stiffness) and ends FORCE_LIMIT / TRACKING_ERROR / CANCELED;
@@ -281,10 +284,26 @@ class ArmDriverNode(Node):
         settle_until = None
         measured = self._pose.get(state_timeout)
         target, _, _ = schedule.target(0.0)
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        last_motion, advanced_at = self._now(), last_wall
         while True:
             wall = time.monotonic()
             error = None if measured is None else float(np.linalg.norm(measured[:3] - target[:3]))
-            t = clock.advance(wall - last_wall, error)
+            dt = wall - last_wall
+            if sim_time:  # the schedule runs on the simulator's /clock: a slow simulator slows it
+                now = self._now()
+                dt, last_motion = max(0.0, now - last_motion), now
+                if dt > 0.0:
+                    advanced_at = wall
+                elif wall - advanced_at > state_timeout:
+                    if monitor is not None:
+                        raise _Abort(
+                            R.CONTROLLER_UNAVAILABLE,
+                            f"/clock has not advanced for {wall - advanced_at:.2f} s (use_sim_time is on): "
+                            "is the simulator running?",
+                        )
+                    dt = wall - last_wall  # the retract goes on by the wall clock
+            t = clock.advance(dt, error)
             last_wall = wall
             target, phase, progress = schedule.target(t)
             if stiffness_for_phase is not None and not clock.at_gate:

@@ -246,3 +246,53 @@ def test_without_a_controller_the_goal_says_so(graph, ros_node) -> None:
     client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
     res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_SOFT)), 30)
     assert res.result.error_code == R.CONTROLLER_UNAVAILABLE and "current_pose" in res.result.error_msg
+
+
+def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_node, controller) -> None:
+    """A simulator running at a quarter of real time stretches the stream four-fold (the target
+    keeps pace with the simulated arm); a /clock that stops ends the goal with a sentence."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    graph.start(
+        [
+            {
+                "package": "scoop_arm_driver",
+                "executable": "arm_driver_node",
+                "name": "scoop_arm_driver",
+                "parameters": [{"use_sim_time": True, "settle_time": 0.2, "state_timeout": STATE_TIMEOUT}],
+            }
+        ]
+    )
+    client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+    pub = ros_node.create_publisher(Clock, "/clock", 10)
+    running = threading.Event()
+    stop = threading.Event()
+
+    def tick() -> None:
+        t_sim, last = 0.0, time.monotonic()
+        while not stop.wait(0.01):
+            now = time.monotonic()
+            if running.is_set():
+                t_sim += 0.25 * (now - last)  # a quarter of real time
+            last = now
+            ns = int(t_sim * 1e9)
+            pub.publish(Clock(clock=Time(sec=ns // 10**9, nanosec=ns % 10**9)))
+
+    thread = threading.Thread(target=tick, daemon=True)
+    thread.start()
+    try:
+        running.set()
+        t0 = time.monotonic()
+        res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+        took = time.monotonic() - t0
+        assert res.result.error_code == R.SUCCESS, res.result.error_msg
+        assert took > 3.0, (
+            f"a 1 s dip at a quarter of real time took {took:.1f} s"
+        )  # 1 s of wall time on the wall clock
+        running.clear()  # the simulator stops: /clock stands still
+        res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+        assert res.result.error_code == R.CONTROLLER_UNAVAILABLE and "/clock" in res.result.error_msg
+    finally:
+        stop.set()
+        thread.join()

@@ -80,8 +80,12 @@ def _start(graph, ros_node):
                 "package": "scoop_arm_driver",
                 "executable": "arm_driver_node",
                 "name": "scoop_arm_driver",
-                # the simulator shares 2 CPU cores with the graph: allow slow state updates
-                "parameters": ["package://scoop_description/config/cell.yaml", {"state_timeout": 2.0}],
+                # the simulator shares 2 CPU cores with the graph: allow slow state updates, and
+                # stream on its /clock (it runs slower than real time when the machine is loaded)
+                "parameters": [
+                    "package://scoop_description/config/cell.yaml",
+                    {"state_timeout": 2.0, "use_sim_time": True},
+                ],
             },
         ]
     )

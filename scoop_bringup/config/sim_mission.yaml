@@ -54,6 +54,7 @@ nodes:
     parameters:
       - package://scoop_description/config/cell.yaml
       - {state_timeout: 2.0}      # the simulator shares 2 CPU cores with the graph: allow slow state updates
+      - {use_sim_time: true}      # stream scoops on the simulator's /clock (it runs slower than real time when loaded)
     required: true
     respawn: true
     respawn_delay: 1.0

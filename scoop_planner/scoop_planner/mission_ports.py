@@ -238,15 +238,40 @@ class RosPorts:
                 return False
         return True
 
-    def _call(self, client, request, timeout: float, code: MissionCode, what: str):
-        if not client.wait_for_service(timeout_sec=self.config.wait_for_server):
-            raise StageError(code, f"{what}: service {client.srv_name} is not available")
-        future = client.call_async(request)
-        try:
-            answered = self._wait(future, timeout, _unseen(client.service_is_ready, client.srv_name))
-        except _ServerGone as gone:
-            client.remove_pending_request(future)
-            raise StageError(code, f"{what}: {gone}") from None
+    def _reply_endpoints(self, srv_name: str) -> set[bytes]:
+        """GIDs of the processes that answer ``srv_name`` (the publishers of its reply topic)."""
+        topic = f"rr{srv_name}Reply"  # the DDS topic of a ROS 2 service's replies (rmw naming)
+        return {bytes(i.endpoint_gid) for i in self.node.get_publishers_info_by_topic(topic, no_mangle=True)}
+
+    def _call(self, client, request, timeout: float, code: MissionCode, what: str, stateless: bool = False):
+        """Call a service; its response, or StageError(code) naming why there is none.
+
+        A server that dies with the request is noticed by its reply endpoint leaving the graph
+        (a server respawned within a second is never "unseen", but the request died with the
+        old process). A ``stateless`` server (its answer depends on the request only) that
+        serves again is asked once more within ``timeout``."""
+        end = time.monotonic() + timeout
+        retried = False
+        while True:
+            if not client.wait_for_service(timeout_sec=self.config.wait_for_server):
+                raise StageError(code, f"{what}: service {client.srv_name} is not available")
+            serving = self._reply_endpoints(client.srv_name)
+            unseen = _unseen(client.service_is_ready, client.srv_name)
+            died = _unseen(
+                lambda serving=serving: not serving or bool(serving & self._reply_endpoints(client.srv_name)),
+                client.srv_name,
+            )
+            future = client.call_async(request)
+            try:
+                answered = self._wait(future, max(0.0, end - time.monotonic()), lambda: unseen() or died())
+            except _ServerGone as gone:
+                client.remove_pending_request(future)
+                if stateless and not retried and self._serves_again(client, serving, end):
+                    retried = True
+                    self.node.get_logger().warn(f"{what}: {gone}; asking its new process again")
+                    continue
+                raise StageError(code, f"{what}: {gone}") from None
+            break
         if not answered:
             client.remove_pending_request(future)
             raise StageError(code, f"{what}: {client.srv_name} gave no answer within {timeout:g} s")
@@ -254,10 +279,29 @@ class RosPorts:
             raise StageError(code, f"{what}: {client.srv_name} failed: {future.exception()}")
         return future.result()
 
-    def _call_unless_busy(self, client, request, timeout: float, code: MissionCode, what: str, busy: int):
+    def _serves_again(self, client, dead: set[bytes], end: float) -> bool:
+        """Wait (until ``end``, at most ``wait_for_server`` s) for a process other than ``dead`` to serve."""
+        until = min(end, time.monotonic() + self.config.wait_for_server)
+        while time.monotonic() < until:
+            if client.service_is_ready() and self._reply_endpoints(client.srv_name) - dead:
+                return True
+            if self.stop.wait(0.1):
+                raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+        return False
+
+    def _call_unless_busy(
+        self,
+        client,
+        request,
+        timeout: float,
+        code: MissionCode,
+        what: str,
+        busy: int,
+        stateless: bool = False,
+    ):
         """``_call``, asked again with backoff (``retry_while_busy``) while the server answers ``busy``."""
         return retry_while_busy(
-            lambda left: self._call(client, request, left, code, what),
+            lambda left: self._call(client, request, left, code, what, stateless),
             lambda res: res.error_code == busy,
             timeout,
             self.stop,
@@ -339,6 +383,7 @@ class RosPorts:
             MissionCode.SCORING_FAILED,
             "scoring",
             ScoreActions.Response.BUSY,
+            stateless=True,  # patches, actions and support set travel in the request
         )
         if res.error_code != ScoreActions.Response.SUCCESS:
             raise StageError(
@@ -360,7 +405,9 @@ class RosPorts:
         req = PlanScoopTrajectory.Request()
         req.action = action_to_msg(action)
         req.surface_z = float(surface_z)
-        res = self._call(self._plan, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, "planning")
+        res = self._call(
+            self._plan, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, "planning", stateless=True
+        )
         if res.error_code == PlanScoopTrajectory.Response.SUCCESS:
             return PlanResult(True, plan=res.trajectory)
         return PlanResult(

@@ -99,3 +99,71 @@ def test_a_goal_whose_answer_is_lost_is_sent_again_with_its_id_and_runs_once():
     # Never answered: None once the time is spent.
     server = _GoalServer([True] * 100)
     assert send_goal_once(server, ExecuteScoop, object(), None, _wait, resend_s=0.01, total_s=0.05) is None
+
+
+class _RespawningServer:
+    """A service client whose server process is killed with the first request and respawned at once:
+    the old process's reply endpoint lingers in the graph a moment, beside the new one (discovery
+    never shows the service unavailable)."""
+
+    def __init__(self) -> None:
+        self.srv_name = "/scoop_scorer/score_actions"
+        self.requests: list[object] = []
+        self.removed = 0
+        self.endpoints = {b"old"}
+
+    def wait_for_service(self, timeout_sec=None) -> bool:
+        return True
+
+    def service_is_ready(self) -> bool:
+        return bool(self.endpoints)
+
+    def call_async(self, request):
+        from rclpy.task import Future
+
+        self.requests.append(request)
+        future = Future()
+        if len(self.requests) == 1:  # the process dies with the request; its successor starts
+            self.endpoints = {b"old", b"new"}
+            threading.Timer(0.2, lambda: setattr(self, "endpoints", {b"new"})).start()
+        else:
+            future.set_result("answer")
+        return future
+
+    def remove_pending_request(self, future) -> None:
+        self.removed += 1
+
+
+def _ports(server: _RespawningServer):
+    from types import SimpleNamespace
+
+    from scoop_planner.mission_ports import PortConfig, RosPorts
+
+    ports = object.__new__(RosPorts)  # no graph: the node answers graph queries from the fake server
+    ports.config = PortConfig(wait_for_server=5.0)
+    ports.stop = threading.Event()
+    ports.node = SimpleNamespace(
+        get_publishers_info_by_topic=lambda topic, no_mangle=False: (
+            [SimpleNamespace(endpoint_gid=list(g)) for g in sorted(server.endpoints)]
+            if topic == f"rr{server.srv_name}Reply" and no_mangle
+            else []
+        ),
+        get_logger=lambda: SimpleNamespace(warn=lambda msg: None),
+    )
+    return ports
+
+
+def test_a_request_lost_with_a_respawned_server_is_noticed_and_a_stateless_one_asked_again():
+    # Stateless (scoring, planning): asked again of the new process, answered within the timeout.
+    server = _RespawningServer()
+    t0 = time.monotonic()
+    answer = _ports(server)._call(server, "req", 60.0, MissionCode.SCORING_FAILED, "scoring", stateless=True)
+    assert answer == "answer" and server.requests == ["req", "req"] and server.removed == 1
+    assert time.monotonic() - t0 < 5.0  # not the 60 s timeout
+    # Otherwise the stage fails at once, naming the service whose process died.
+    server = _RespawningServer()
+    t0 = time.monotonic()
+    with pytest.raises(StageError) as err:
+        _ports(server)._call(server, "req", 60.0, MissionCode.MEASUREMENT_FAILED, "measurement")
+    assert err.value.code == MissionCode.MEASUREMENT_FAILED and server.srv_name in str(err.value)
+    assert "gone" in str(err.value) and len(server.requests) == 1 and time.monotonic() - t0 < 5.0

@@ -6,7 +6,9 @@ Two nodes in one process and one executor:
   /camera/camera/color/image_raw (rgb8), /camera/camera/aligned_depth_to_color/image_raw
   (16UC1, mm), /camera/camera/color/camera_info, /joint_states,
   ~/ground_truth (scoop_msgs/ScoopGroundTruth, latched: published when a scoop ends, i.e. the
-  bowl leaves the soil after penetrating, and again when the held volume changes later)
+  bowl leaves the soil after penetrating, and again when the held volume changes later),
+  /clock (rosgraph_msgs/Clock: simulated seconds since the node started, after every physics
+  step; a node started with ``use_sim_time:=true`` runs on it, as with any ROS simulator)
 and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain).
 
 ``/cartesian_compliance_controller`` (the FZI controller's interface) subscribes
@@ -14,7 +16,8 @@ and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain).
 ~/ft_sensor_wrench (soil force and torque on the scoop at scoop_tip, in scoop_tip), and owns
 the run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad).
 
-Physics runs at the scene's fixed step, `real_time_factor` times wall time. Bad input (NaN,
+Physics runs at the scene's fixed step, `real_time_factor` times wall time, or slower where the
+machine cannot keep up (then /clock falls behind wall time). Bad input (NaN,
 wrong frame, a target outside the workspace, unknown materials) is rejected with a logged
 sentence; the simulation keeps running.
 """
@@ -28,12 +31,14 @@ import time
 import numpy as np
 import rclpy
 import yaml
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
@@ -236,6 +241,8 @@ class SimNode(Node):
         self.info_pub = self.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 2)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self.truth_pub = self.create_publisher(ScoopGroundTruth, "~/ground_truth", LATCHED)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self._clock_steps = 0  # physics steps since start (terrain resets do not rewind /clock)
         self.create_service(ResetTerrain, "~/reset_terrain", self._on_reset)
         self._n_events = 0
         self._published_volume = None
@@ -317,6 +324,9 @@ class SimNode(Node):
                     throttle_duration_sec=1.0,
                 )
                 self.sim.recover()
+            self._clock_steps += steps
+            ns = round(self._clock_steps * self.sim.dt * 1e9)
+            self.clock_pub.publish(Clock(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
         now = time.monotonic()
         if now - self._last_state >= 1.0 / float(self.get_parameter("state_rate").value):
             self._last_state = now

@@ -83,8 +83,10 @@ def test_sim_node_serves_hardware_interface(graph, ros_node):
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert pub.get_subscription_count() >= 1, "the sim node never subscribed to target_frame"
-    # bad targets are rejected and the node keeps running
-    for msg in (
+    # bad targets are rejected and the node keeps running; sent until a rejection is logged
+    # (the publisher may see the subscription before the subscription has matched it, and
+    # messages sent in that window are dropped)
+    bad_targets = (
         _target(math.nan, 0.0, 0.3, (0.0, 0.0, 0.0, 1.0)),
         _target(3.0, 0.0, 0.3, (0.0, 0.0, 0.0, 1.0)),
         _target(math.inf, 0.0, 0.3, (0.0, 0.0, 0.0, 1.0)),
@@ -93,8 +95,14 @@ def test_sim_node_serves_hardware_interface(graph, ros_node):
         _target(0.0, 0.3, 0.3, (0.0, 0.0, 0.0, 0.0)),
         _target(0.0, 0.3, -0.5, (0.0, 0.0, 0.0, 1.0)),  # under the tray floor
         _target(p.x, p.y, p.z - 0.05, (o.x, o.y, o.z, o.w), frame="tool0"),
-    ):
-        pub.publish(msg)
+    )
+    deadline = time.monotonic() + 30.0
+    while "rejected target_frame" not in g.output("scoop_sim") and time.monotonic() < deadline:
+        for msg in bad_targets:
+            pub.publish(msg)
+            time.sleep(0.01)  # within the subscription's queue depth
+        time.sleep(0.5)
+    assert "rejected target_frame" in g.output("scoop_sim")
     odd = _target(p.x, p.y, p.z, (o.x, o.y, o.z, o.w))
     for sec in (0, 2**31 - 1, 1, 0):  # stamps out of order, far apart, unset
         odd.header.stamp.sec = sec
