@@ -263,7 +263,9 @@ class RosPorts:
             )
             future = client.call_async(request)
             try:
-                answered = self._wait(future, max(0.0, end - time.monotonic()), lambda: unseen() or died())
+                answered = self._wait(
+                    future, max(0.0, end - time.monotonic()), lambda u=unseen, d=died: u() or d()
+                )
             except _ServerGone as gone:
                 client.remove_pending_request(future)
                 if stateless and not retried and self._serves_again(client, serving, end):
