@@ -20,6 +20,7 @@ pytest_plugins = ["scoop_bringup.testing"]
 
 for _name in (
     "scoop_description",
+    "scoop_node",
     "scoop_perception",
     "scoop_model",
     "scoop_planner",

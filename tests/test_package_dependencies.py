@@ -24,21 +24,18 @@ PYTHON_PACKAGES = sorted(p.parent.name for p in ROOT.glob("scoop_*/setup.py"))
 # The one-way order (DESIGN.md, Layers): each package's non-test code may import only these.
 # scoop_model reads perception's patches (its inputs); scoop_bringup starts graphs and is the
 # test harness of every package's graph tests, so it may use nothing above the interfaces.
+# scoop_node (the node shape: parameter specs, the main) sits at the bottom beside them.
+BOTTOM = {"scoop_msgs", "scoop_description", "scoop_node"}
 LOWER = {
     "scoop_msgs": set(),
     "scoop_description": set(),
-    "scoop_perception": {"scoop_msgs", "scoop_description"},
-    "scoop_sim": {"scoop_msgs", "scoop_description"},
-    "scoop_model": {"scoop_msgs", "scoop_description", "scoop_perception"},
-    "scoop_planner": {"scoop_msgs", "scoop_description", "scoop_perception", "scoop_model"},
-    "scoop_arm_driver": {
-        "scoop_msgs",
-        "scoop_description",
-        "scoop_perception",
-        "scoop_model",
-        "scoop_planner",
-    },
-    "scoop_bringup": {"scoop_msgs", "scoop_description"},
+    "scoop_node": set(),
+    "scoop_perception": BOTTOM,
+    "scoop_sim": BOTTOM,
+    "scoop_model": BOTTOM | {"scoop_perception"},
+    "scoop_planner": BOTTOM | {"scoop_perception", "scoop_model"},
+    "scoop_arm_driver": BOTTOM | {"scoop_perception", "scoop_model", "scoop_planner"},
+    "scoop_bringup": BOTTOM,
 }
 LOWER["scoop_experiments"] = set(LOWER) - {"scoop_experiments"} | {"scoop_arm_driver", "scoop_bringup"}
 

@@ -1,0 +1,13 @@
+"""The node shape shared by every package: declarative parameters and the Jazzy main.
+
+- :mod:`scoop_node.params`: :class:`Param` (one parameter's spec) and :class:`Parameters`
+  (declare, validate on set, apply after set);
+- :mod:`scoop_node.main`: :func:`run`, the node main (executor choice documented there);
+- :mod:`scoop_node.docs`: the README parameter tables generated from the specs.
+"""
+
+from scoop_node.errors import NodeError, ParameterError
+from scoop_node.main import run
+from scoop_node.params import Param, Parameters
+
+__all__ = ["NodeError", "Param", "ParameterError", "Parameters", "run"]
