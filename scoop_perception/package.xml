@@ -9,9 +9,9 @@
 
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

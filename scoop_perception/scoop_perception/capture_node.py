@@ -30,6 +30,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from scoop_msgs.msg import RGBDObservation
 from scoop_msgs.srv import CaptureObservation
+from scoop_node import Param, Parameters, run
 from scoop_perception.conversions import (
     depth_from_image,
     intrinsics_from_camera_info,
@@ -38,7 +39,7 @@ from scoop_perception.conversions import (
     stamp_to_seconds,
 )
 from scoop_perception.errors import InvalidImageError, PerceptionError
-from scoop_perception.node_common import declare, declare_cell, pose_parameter, spin
+from scoop_perception.node_common import CELL_PARAMETERS, pose_parameter
 from scoop_perception.observation import Observation, new_observation_id
 from scoop_perception.observation_store import ObservationStore
 from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
@@ -51,6 +52,70 @@ SENSOR_QOS = {
     "reliable": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE),
     "best_effort": qos_profile_sensor_data,
 }
+
+
+PARAMETERS = (
+    *CELL_PARAMETERS,
+    Param("color_topic", "str", "/camera/camera/color/image_raw", "colour image topic", read_only=True),
+    Param(
+        "depth_topic",
+        "str",
+        "/camera/camera/aligned_depth_to_color/image_raw",
+        "depth aligned to colour (16UC1 mm or 32FC1 m)",
+        read_only=True,
+    ),
+    Param(
+        "camera_info_topic", "str", "/camera/camera/color/camera_info", "colour camera_info", read_only=True
+    ),
+    Param(
+        "sync.tolerance",
+        "float",
+        0.015,
+        "largest colour-depth stamp difference of a pair (s)",
+        range=(1e-4, 1.0),
+    ),
+    Param("sync.queue_size", "int", 10, "unpaired images kept per stream", range=(1, 1000), read_only=True),
+    Param(
+        "sync.max_age",
+        "float",
+        1.0,
+        "unpaired images this far behind the newest are dropped (s)",
+        range=(0.01, 60.0),
+        read_only=True,
+    ),
+    Param(
+        "capture.timeout",
+        "float",
+        5.0,
+        "default wait for a fresh pair when the request says 0 (s)",
+        range=(0.01, 60.0),
+    ),
+    Param(
+        "capture.max_age",
+        "float",
+        0.0,
+        "accept a pair stamped and received at most this long before the request; 0 = only newer (s)",
+        range=(0.0, 60.0),
+    ),
+    Param(
+        "history_size",
+        "int",
+        20,
+        "observations kept for lookup by id and latched on ~/observation",
+        range=(1, 1000),
+        read_only=True,
+    ),
+    Param(
+        "sensor_qos",
+        "str",
+        "reliable",
+        "camera subscriptions: reliable (the RealSense driver's default; no lost fragments of large "
+        "images) or best_effort (also matches best-effort publishers)",
+        read_only=True,
+        choices=tuple(SENSOR_QOS),
+    ),
+    Param("frame_id", "str", "", "camera optical frame name; empty = the colour image's frame_id"),
+)
 
 
 def observation_qos(depth: int) -> QoSProfile:
@@ -68,69 +133,7 @@ class CaptureNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_capture")
-        declare_cell(self)
-        declare(self, "color_topic", "/camera/camera/color/image_raw", "colour image topic", read_only=True)
-        declare(
-            self,
-            "depth_topic",
-            "/camera/camera/aligned_depth_to_color/image_raw",
-            "depth aligned to colour (16UC1 mm or 32FC1 m)",
-            read_only=True,
-        )
-        declare(
-            self,
-            "camera_info_topic",
-            "/camera/camera/color/camera_info",
-            "colour camera_info",
-            read_only=True,
-        )
-        declare(
-            self, "sync.tolerance", 0.015, "largest colour-depth stamp difference of a pair (s)", 1e-4, 1.0
-        )
-        declare(self, "sync.queue_size", 10, "unpaired images kept per stream", 1, 1000, read_only=True)
-        declare(
-            self,
-            "sync.max_age",
-            1.0,
-            "unpaired images this far behind the newest are dropped (s)",
-            0.01,
-            60.0,
-            read_only=True,
-        )
-        declare(
-            self,
-            "capture.timeout",
-            5.0,
-            "default wait for a fresh pair when the request says 0 (s)",
-            0.01,
-            60.0,
-        )
-        declare(
-            self,
-            "capture.max_age",
-            0.0,
-            "accept a pair stamped and received at most this long before the request; 0 = only newer (s)",
-            0.0,
-            60.0,
-        )
-        declare(
-            self,
-            "history_size",
-            20,
-            "observations kept for lookup by id and latched on ~/observation",
-            1,
-            1000,
-            read_only=True,
-        )
-        declare(
-            self,
-            "sensor_qos",
-            "reliable",
-            "camera subscriptions: reliable (the RealSense driver's default; no lost fragments of large "
-            "images) or best_effort (also matches best-effort publishers)",
-            read_only=True,
-        )
-        declare(self, "frame_id", "", "camera optical frame name; empty = the colour image's frame_id")
+        self.params = Parameters(self, PARAMETERS)
 
         self._lock = threading.Condition()
         self._sync: StampSynchronizer[Image] = StampSynchronizer(
@@ -144,10 +147,7 @@ class CaptureNode(Node):
             self.get_parameter("history_size").value
         )
 
-        qos_name = self.get_parameter("sensor_qos").value
-        if qos_name not in SENSOR_QOS:
-            raise SystemExit(f"sensor_qos must be one of {', '.join(SENSOR_QOS)}; got {qos_name!r}")
-        sensor_qos = SENSOR_QOS[qos_name]
+        sensor_qos = SENSOR_QOS[self.get_parameter("sensor_qos").value]
         sensors = MutuallyExclusiveCallbackGroup()
         self.create_subscription(
             Image,
@@ -292,8 +292,8 @@ class CaptureNode(Node):
         ).validate()
 
 
-def main() -> None:
-    spin(CaptureNode)
+def main(args: list[str] | None = None) -> None:
+    run(CaptureNode, args=args, executor="multi", threads=4)
 
 
 if __name__ == "__main__":

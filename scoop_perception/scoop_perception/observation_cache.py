@@ -12,34 +12,37 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from scoop_msgs.msg import RGBDObservation
+from scoop_node import Param
 from scoop_perception.capture_node import observation_qos
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError
-from scoop_perception.node_common import declare
 from scoop_perception.observation import Observation
 from scoop_perception.observation_store import ObservationStore
+
+CACHE_PARAMETERS = (  # declared by the nodes that hold an ObservationCache
+    Param(
+        "observation_topic",
+        "str",
+        "/scoop_capture/observation",
+        "observations to cache by id",
+        read_only=True,
+    ),
+    Param("cache_size", "int", 20, "observations kept for lookup by id", range=(1, 1000), read_only=True),
+    Param(
+        "lookup_wait",
+        "float",
+        1.0,
+        "how long a request waits for an id not yet received on observation_topic (s)",
+        range=(0.0, 30.0),
+    ),
+)
 
 
 class ObservationCache:
     """Subscribes to the capture node's observations and holds the newest ``cache_size``."""
 
     def __init__(self, node: Node) -> None:
-        declare(
-            node,
-            "observation_topic",
-            "/scoop_capture/observation",
-            "observations to cache by id",
-            read_only=True,
-        )
-        declare(node, "cache_size", 20, "observations kept for lookup by id", 1, 1000, read_only=True)
-        declare(
-            node,
-            "lookup_wait",
-            1.0,
-            "how long a request waits for an id not yet received on observation_topic (s)",
-            0.0,
-            30.0,
-        )
+        """Subscribe on ``node``, which has declared :data:`CACHE_PARAMETERS`."""
         self._node = node
         self.store: ObservationStore[Observation] = ObservationStore(node.get_parameter("cache_size").value)
         self._lock = threading.Lock()

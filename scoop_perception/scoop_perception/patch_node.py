@@ -15,6 +15,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from scoop_msgs.srv import ExtractPatches
+from scoop_node import Param, Parameters, run
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import (
     InvalidDepthError,
@@ -24,13 +25,55 @@ from scoop_perception.errors import (
     PerceptionError,
     UnknownObservationError,
 )
-from scoop_perception.node_common import declare, declare_cell, spin
-from scoop_perception.observation_cache import ObservationCache
+from scoop_perception.node_common import CELL_PARAMETERS
+from scoop_perception.observation_cache import CACHE_PARAMETERS, ObservationCache
 from scoop_perception.patch_service import PatchExtractor, TooManyPatchesError, check_starts
 from scoop_perception.patches import PatchSpec
 from scoop_perception.tray_geometry import GridSpec
 
 Response = ExtractPatches.Response
+_PATCH = PatchSpec()
+PARAMETERS = (
+    *CELL_PARAMETERS,
+    *CACHE_PARAMETERS,
+    Param(
+        "patch.extent_px",
+        "float",
+        _PATCH.extent_px,
+        "patch length along the drag, source px",
+        range=(1.0, 1024.0),
+    ),
+    Param(
+        "patch.width_px",
+        "float",
+        _PATCH.width_px,
+        "patch width across the drag, source px",
+        range=(1.0, 1024.0),
+    ),
+    Param(
+        "patch.back_px",
+        "float",
+        _PATCH.back_px,
+        "patch start behind the scoop start, source px",
+        range=(0.0, 1024.0),
+    ),
+    Param("patch.out_px", "int", _PATCH.out_px, "output patch side, px", range=(1, 128)),
+    Param(
+        "patch.surface_window_px",
+        "int",
+        _PATCH.surface_window_px,
+        "side of the window whose median depth is the start surface, px",
+        range=(1, 63),
+    ),
+    Param(
+        "height_map.resolution",
+        "float",
+        0.005,
+        "cell size of the tray height map for surface_z (m)",
+        range=(0.001, 0.1),
+    ),
+    Param("max_patches", "int", 20000, "largest number of patches per request", range=(1, 100000)),
+)
 
 
 class PatchNode(Node):
@@ -38,40 +81,7 @@ class PatchNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_patches")
-        declare_cell(self)
-        defaults = PatchSpec()
-        declare(
-            self, "patch.extent_px", defaults.extent_px, "patch length along the drag, source px", 1.0, 1024.0
-        )
-        declare(
-            self, "patch.width_px", defaults.width_px, "patch width across the drag, source px", 1.0, 1024.0
-        )
-        declare(
-            self,
-            "patch.back_px",
-            defaults.back_px,
-            "patch start behind the scoop start, source px",
-            0.0,
-            1024.0,
-        )
-        declare(self, "patch.out_px", defaults.out_px, "output patch side, px", 1, 128)
-        declare(
-            self,
-            "patch.surface_window_px",
-            defaults.surface_window_px,
-            "side of the window whose median depth is the start surface, px",
-            1,
-            63,
-        )
-        declare(
-            self,
-            "height_map.resolution",
-            0.005,
-            "cell size of the tray height map for surface_z (m)",
-            0.001,
-            0.1,
-        )
-        declare(self, "max_patches", 20000, "largest number of patches per request", 1, 100000)
+        self.params = Parameters(self, PARAMETERS)
         self.cache = ObservationCache(self)
         self._lock = threading.Lock()
         self._extractor: PatchExtractor | None = None
@@ -154,8 +164,8 @@ def _fail(response: Response, code: int, message: str) -> Response:
     return response
 
 
-def main() -> None:
-    spin(PatchNode)
+def main(args: list[str] | None = None) -> None:
+    run(PatchNode, args=args, executor="multi", threads=4)
 
 
 if __name__ == "__main__":

@@ -18,12 +18,75 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.node import Node
 
 from scoop_msgs.srv import CalibrateEmpty, CaptureObservation, MeasureVolume
+from scoop_node import Param, Parameters, run
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError, UnknownObservationError
-from scoop_perception.node_common import declare, declare_cell, pose_parameter, spin, wait_future
+from scoop_perception.node_common import CELL_PARAMETERS, pose_parameter, wait_future
 from scoop_perception.observation import Observation
-from scoop_perception.observation_cache import ObservationCache
+from scoop_perception.observation_cache import CACHE_PARAMETERS, ObservationCache
 from scoop_perception.volume import EmptyScoopReference, ScoopOpening, measure_volume
+
+_OPENING = ScoopOpening()
+PARAMETERS = (
+    *CELL_PARAMETERS,
+    *CACHE_PARAMETERS,
+    Param(
+        "opening.x_min",
+        "float",
+        _OPENING.x_min,
+        "opening rectangle in scoop_tip, back end (m)",
+        range=(-1.0, 1.0),
+    ),
+    Param(
+        "opening.x_max",
+        "float",
+        _OPENING.x_max,
+        "opening rectangle in scoop_tip, front end (m)",
+        range=(-1.0, 1.0),
+    ),
+    Param(
+        "opening.y_min",
+        "float",
+        _OPENING.y_min,
+        "opening rectangle in scoop_tip, side (m)",
+        range=(-1.0, 1.0),
+    ),
+    Param(
+        "opening.y_max",
+        "float",
+        _OPENING.y_max,
+        "opening rectangle in scoop_tip, other side (m)",
+        range=(-1.0, 1.0),
+    ),
+    Param(
+        "opening.resolution",
+        "float",
+        _OPENING.resolution,
+        "height-map cell size over the opening (m)",
+        range=(0.0005, 0.02),
+    ),
+    Param("opening.z_min", "float", _OPENING.z_min, "lowest height kept, scoop_tip z (m)", range=(-1.0, 1.0)),
+    Param(
+        "opening.z_max", "float", _OPENING.z_max, "highest height kept, scoop_tip z (m)", range=(-1.0, 1.0)
+    ),
+    Param(
+        "opening.wall_band",
+        "float",
+        _OPENING.wall_band,
+        "band along the opening edge ignored (walls) (m)",
+        range=(0.0, 0.01),
+    ),
+    Param(
+        "opening.min_observed_fraction",
+        "float",
+        _OPENING.min_observed_fraction,
+        "least fraction of opening cells with valid depth",
+        range=(0.01, 1.0),
+    ),
+    Param("calibrate.frames", "int", 3, "depth frames averaged when the request says 0", range=(1, 100)),
+    Param("capture_service", "str", "/scoop_capture/capture", "the capture node's service", read_only=True),
+    Param("capture_timeout", "float", 10.0, "wait for each capture (s)", range=(0.1, 60.0)),
+)
 
 
 class CaptureFailed(Exception):
@@ -35,43 +98,7 @@ class VolumeNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_volume")
-        declare_cell(self)
-        o = ScoopOpening()
-        declare(self, "opening.x_min", o.x_min, "opening rectangle in scoop_tip, back end (m)", -1.0, 1.0)
-        declare(self, "opening.x_max", o.x_max, "opening rectangle in scoop_tip, front end (m)", -1.0, 1.0)
-        declare(self, "opening.y_min", o.y_min, "opening rectangle in scoop_tip, side (m)", -1.0, 1.0)
-        declare(self, "opening.y_max", o.y_max, "opening rectangle in scoop_tip, other side (m)", -1.0, 1.0)
-        declare(
-            self,
-            "opening.resolution",
-            o.resolution,
-            "height-map cell size over the opening (m)",
-            0.0005,
-            0.02,
-        )
-        declare(self, "opening.z_min", o.z_min, "lowest height kept, scoop_tip z (m)", -1.0, 1.0)
-        declare(self, "opening.z_max", o.z_max, "highest height kept, scoop_tip z (m)", -1.0, 1.0)
-        declare(
-            self,
-            "opening.wall_band",
-            o.wall_band,
-            "band along the opening edge ignored (walls) (m)",
-            0.0,
-            0.01,
-        )
-        declare(
-            self,
-            "opening.min_observed_fraction",
-            o.min_observed_fraction,
-            "least fraction of opening cells with valid depth",
-            0.01,
-            1.0,
-        )
-        declare(self, "calibrate.frames", 3, "depth frames averaged when the request says 0", 1, 100)
-        declare(
-            self, "capture_service", "/scoop_capture/capture", "the capture node's service", read_only=True
-        )
-        declare(self, "capture_timeout", 10.0, "wait for each capture (s)", 0.1, 60.0)
+        self.params = Parameters(self, PARAMETERS)
         self.cache = ObservationCache(self)
         self.reference: EmptyScoopReference | None = None
         self._lock = threading.Lock()
@@ -190,8 +217,8 @@ class VolumeNode(Node):
         return response
 
 
-def main() -> None:
-    spin(VolumeNode)
+def main(args: list[str] | None = None) -> None:
+    run(VolumeNode, args=args, executor="multi", threads=4)
 
 
 if __name__ == "__main__":
