@@ -18,16 +18,13 @@ import threading
 import traceback
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from scoop_model.cli_args import non_finite_parameter
 from scoop_msgs.msg import ScoopAction
 from scoop_msgs.srv import PlanScoopTrajectory
+from scoop_node import Param, Parameters, run
 from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE, CellGeometry
 from scoop_planner.conversions import joints_from_joint_state, trajectory_to_msg
 from scoop_planner.errors import PlannerError
@@ -62,26 +59,73 @@ _SCALARS = {  # name: (default, description, min, max)
     "depth_min": (_DEFAULTS.depth_range[0], "smallest accepted scoop depth, m", 0.001, 0.2),
     "depth_max": (_DEFAULTS.depth_range[1], "largest accepted scoop depth, m", 0.001, 0.2),
 }
-_VECTORS = {  # name: (default (6,), description)
-    "max_velocity": (_DEFAULTS.joint_limits.max_velocity, "per-joint velocity limits, rad/s (6, > 0, <= pi)"),
-    "max_acceleration": (
+_VECTORS = ("max_velocity", "max_acceleration", "max_jerk")  # per joint, 6 each
+
+
+def _at_most_pi(values: list[float]) -> str:
+    return "" if max(values) <= math.pi else "must be <= pi rad/s (UR5e)"
+
+
+PARAMETERS = (
+    *(Param(name, "float", d, desc, range=(lo, hi)) for name, (d, desc, lo, hi) in _SCALARS.items()),
+    Param(
+        "max_velocity",
+        "float[]",
+        _DEFAULTS.joint_limits.max_velocity,
+        "per-joint velocity limits, rad/s (6, > 0, <= pi)",
+        length=6,
+        check=_at_most_pi,
+        constraint="each <= pi",
+    ),
+    Param(
+        "max_acceleration",
+        "float[]",
         _DEFAULTS.joint_limits.max_acceleration,
         "per-joint acceleration limits, rad/s^2 (6, > 0)",
+        length=6,
     ),
-    "max_jerk": (_DEFAULTS.joint_limits.max_jerk, "per-joint jerk limits, rad/s^3 (6, > 0)"),
-}
-_CELL = {  # name: (default, description)
-    "cell.T_tray_base": (
+    Param(
+        "max_jerk",
+        "float[]",
+        _DEFAULTS.joint_limits.max_jerk,
+        "per-joint jerk limits, rad/s^3 (6, > 0)",
+        length=6,
+    ),
+    Param(
+        "cell.T_tray_base",
+        "float[]",
         DEFAULT_POSES["T_tray_base"],
         "UR5e base_link in the tray frame [x y z roll pitch yaw]",
     ),
-    "cell.T_flange_tip": (
+    Param(
+        "cell.T_flange_tip",
+        "float[]",
         DEFAULT_POSES["T_flange_tip"],
         "scoop_tip on the flange (tool0) [x y z roll pitch yaw]",
     ),
-    "cell.T_tray_measure": (DEFAULT_POSES["T_tray_measure"], "measuring pose of scoop_tip in the tray frame"),
-    "tray.size": (list(DEFAULT_TRAY_SIZE), "tray inner length, width, wall height, m"),
-}
+    Param(
+        "cell.T_tray_measure",
+        "float[]",
+        DEFAULT_POSES["T_tray_measure"],
+        "measuring pose of scoop_tip in the tray frame",
+    ),
+    Param("tray.size", "float[]", DEFAULT_TRAY_SIZE, "tray inner length, width, wall height, m"),
+    Param("scoop.width", "float", DEFAULT_SCOOP_WIDTH, "scoop blade width, m", range=(0.005, 0.5)),
+    Param(
+        "joint_states_topic",
+        "str",
+        "/joint_states",
+        "sensor_msgs/JointState topic giving the arm's current joints",
+        read_only=True,
+    ),
+    Param(
+        "joint_states_timeout",
+        "float",
+        2.0,
+        "s a request without start_joints waits for the first /joint_states (just after start-up)",
+        range=(0.0, 30.0),
+    ),
+)
 
 
 class TrajectoryNode(Node):
@@ -89,42 +133,11 @@ class TrajectoryNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_trajectory")
-        for name, (default, desc, lo, hi) in _SCALARS.items():
-            rng = FloatingPointRange(from_value=lo, to_value=hi, step=0.0)
-            self.declare_parameter(
-                name, float(default), ParameterDescriptor(description=desc, floating_point_range=[rng])
-            )
-        for name, (default, desc) in _VECTORS.items():
-            self.declare_parameter(name, [float(v) for v in default], ParameterDescriptor(description=desc))
-        for name, (default, desc) in _CELL.items():
-            self.declare_parameter(name, [float(v) for v in default], ParameterDescriptor(description=desc))
-        self.declare_parameter(
-            "scoop.width",
-            DEFAULT_SCOOP_WIDTH,
-            ParameterDescriptor(
-                description="scoop blade width, m",
-                floating_point_range=[FloatingPointRange(from_value=0.005, to_value=0.5, step=0.0)],
-            ),
-        )
-        self.declare_parameter(
-            "joint_states_topic",
-            "/joint_states",
-            ParameterDescriptor(
-                description="sensor_msgs/JointState topic giving the arm's current joints", read_only=True
-            ),
-        )
-        self.declare_parameter(
-            "joint_states_timeout",
-            2.0,
-            ParameterDescriptor(
-                description="s a request without start_joints waits for the first /joint_states (just after start-up)",
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=30.0, step=0.0)],
-            ),
-        )
         self._lock = threading.Condition()
         self._latest_joints: np.ndarray | None = None
+        self.params = Parameters(self, PARAMETERS, validate=self._check, apply=self._apply)
         self._planner = ScoopTrajectoryPlanner(self._config_from({}))
-        self.add_on_set_parameters_callback(self._on_set)
+        self._candidate: tuple[dict, ScoopTrajectoryPlanner] | None = None  # validated, not yet applied
         self.create_subscription(
             JointState,
             self.get_parameter("joint_states_topic").value,
@@ -167,19 +180,26 @@ class TrajectoryNode(Node):
             depth_range=(float(get("depth_min")), float(get("depth_max"))),
         )
 
-    def _on_set(self, params) -> SetParametersResult:
-        overrides = {p.name: p.value for p in params}
-        if why := non_finite_parameter(overrides):
-            return SetParametersResult(successful=False, reason=why)
-        if "max_velocity" in overrides and any(v > math.pi for v in overrides["max_velocity"]):
-            return SetParametersResult(successful=False, reason="max_velocity must be <= pi rad/s (UR5e)")
+    def _check(self, changes: dict) -> str:
+        """On set: the planner the changed parameters give, or why there is none."""
         try:
-            planner = ScoopTrajectoryPlanner(self._config_from(overrides))
+            planner = ScoopTrajectoryPlanner(self._config_from(changes))
         except (PlannerError, TypeError, ValueError, ArithmeticError, MemoryError) as exc:
-            return SetParametersResult(successful=False, reason=f"{type(exc).__name__}: {exc}")
+            return f"{type(exc).__name__}: {exc}"
+        self._candidate = (self.params.values(changes), planner)
+        return ""
+
+    def _apply(self, _changes: dict) -> None:
+        """After set: plan with the validated planner (rebuilt if the parameters moved on since)."""
+        values, candidate = self.params.values(), self._candidate
+        planner = (
+            candidate[1]
+            if candidate and candidate[0] == values
+            else ScoopTrajectoryPlanner(self._config_from({}))
+        )
         with self._lock:
             self._planner = planner
-        return SetParametersResult(successful=True)
+            self._candidate = None
 
     # ------------------------------------------------------------------ callbacks
     def _on_joint_state(self, msg: JointState) -> None:
@@ -235,19 +255,7 @@ class TrajectoryNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = TrajectoryNode()
-    executor = MultiThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run(TrajectoryNode, args=args, executor="multi", threads=None)
 
 
 if __name__ == "__main__":
