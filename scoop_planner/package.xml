@@ -10,10 +10,9 @@
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
-  <exec_depend>scoop_model</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

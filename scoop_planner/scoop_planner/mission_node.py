@@ -18,18 +18,15 @@ import threading
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scoop_description import CELL
-from scoop_model.cli_args import non_finite_parameter
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
+from scoop_node import Param, Parameters, run
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
 from scoop_planner.conversions import attempt_from_outcome, attempt_to_outcome
 from scoop_planner.decision import POLICIES, policy_spec
@@ -51,14 +48,126 @@ _DEFAULT_PORTS = PortConfig()
 _DEFAULT_GRID = GridSpec()
 
 
-def _describe(text: str, lo: float | None = None, hi: float | None = None, integer: bool = False):
-    d = ParameterDescriptor(description=text)
-    if lo is not None:
-        if integer:
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return d
+_SERVICES = ("capture", "patches", "score", "plan", "execute", "measure")
+
+
+def _policy(name: str) -> str:
+    try:
+        policy_spec(name)
+    except PlannerError as err:
+        return str(err)
+    return ""
+
+
+def _not_empty(text: str) -> str:
+    return "" if text.strip() else "record_dir is empty: give a directory for the mission records"
+
+
+PARAMETERS = (
+    Param(
+        "record_dir",
+        "str",
+        "~/.ros/scoop_missions",
+        "directory of the missions' MCAP records",
+        check=_not_empty,
+        constraint="not empty",
+    ),
+    Param(
+        "calibrate_on_start",
+        "bool",
+        True,
+        "move the empty scoop to the measuring pose and calibrate the volume measurement "
+        "before a new mission's first scoop; a resumed mission's scoop is moved to the "
+        "measuring pose first (its node may have died mid-scoop)",
+    ),
+    Param(
+        "default_policy",
+        "str",
+        "codega-ucb",
+        f"policy of goals that name none: {', '.join(POLICIES)}",
+        check=_policy,
+        constraint=f"a policy ({', '.join(POLICIES)}; any case)",
+    ),
+    Param("default_gamma", "float", 2.0, "UCB weight of goals with a negative gamma", range=(0.0, 100.0)),
+    Param("max_plan_tries", "int", 100, "how far down the ranking planning may go", range=(1, 11520)),
+    Param(
+        "max_screen_tries",
+        "int",
+        2000,
+        "how many distinct scoop paths one attempt may screen locally",
+        range=(0, 11520),
+    ),
+    Param(
+        "screen_plans",
+        "bool",
+        True,
+        "screen ranked actions with the planner core in this node (from /joint_states) "
+        "and send only feasible ones to the trajectory node",
+    ),
+    Param("grid.x_count", "int", _DEFAULT_GRID.x_count, "grid x positions", range=(1, 200)),
+    Param("grid.x_step", "float", _DEFAULT_GRID.x_step, "grid x spacing, m", range=(0.001, 0.5)),
+    Param("grid.y_count", "int", _DEFAULT_GRID.y_count, "grid y positions", range=(1, 200)),
+    Param("grid.y_step", "float", _DEFAULT_GRID.y_step, "grid y spacing, m", range=(0.001, 0.5)),
+    Param("grid.center", "float[]", _DEFAULT_GRID.center, "grid centre [x, y] in the tray frame, m"),
+    Param("grid.yaw_count", "int", _DEFAULT_GRID.yaw_count, "yaws 2 pi / yaw_count apart", range=(1, 72)),
+    Param("grid.depths", "float[]", _DEFAULT_GRID.depths, "scoop depths, m, each in [0.03, 0.08]"),
+    Param("grid.stiffnesses", "int[]", _DEFAULT_GRID.stiffnesses, "stiffnesses: 0 soft, 1 hard"),
+    Param(
+        "grid.tray_margin", "float", 0.02, "clearance of every sweep from the tray walls, m", range=(0.0, 0.2)
+    ),
+    Param("tray.size", "float[]", CELL.tray_size, "tray inner length, width, height, m (cell.yaml)"),
+    Param("models.codega_ucb", "str", "", "scorer model of codega-ucb; empty = the scorer's default"),
+    Param("models.greedy", "str", "", "scorer model of greedy (the non-adaptive mean); empty = default"),
+    *(
+        param
+        for key in _SERVICES
+        for param in (
+            Param(
+                f"services.{key}", "str", getattr(_DEFAULT_PORTS, key), f"name of the {key} service/action"
+            ),
+            Param(
+                f"timeouts.{key}",
+                "float",
+                getattr(_DEFAULT_PORTS, f"{key}_timeout"),
+                f"timeout of {key}, s",
+                range=(0.1, 3600.0),
+            ),
+        )
+    ),
+    Param(
+        "services.calibrate",
+        "str",
+        _DEFAULT_PORTS.calibrate,
+        "name of the empty-scoop calibration service",
+    ),
+    Param(
+        "joint_states_topic",
+        "str",
+        _DEFAULT_PORTS.joint_states,
+        "the arm's joint states (start of the calibration move)",
+    ),
+    Param(
+        "timeouts.wait_for_server",
+        "float",
+        _DEFAULT_PORTS.wait_for_server,
+        "wait for a server to appear, s",
+        range=(0.0, 600.0),
+    ),
+    Param(
+        "execute.max_force",
+        "float",
+        0.0,
+        "ExecuteScoop force limit, N; 0 = driver default",
+        range=(0.0, 1000.0),
+    ),
+    Param(
+        "execute.max_tracking_error",
+        "float",
+        0.0,
+        "ExecuteScoop tracking limit, m; 0 = default",
+        range=(0.0, 1.0),
+    ),
+)
 
 
 class MissionNode(Node):
@@ -66,8 +175,7 @@ class MissionNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_mission")
-        self._declare_parameters()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.params = Parameters(self, PARAMETERS, validate=self._check_parameters)
         self._busy = threading.Lock()
         self._active = False
         cfg = self._port_config()
@@ -93,73 +201,6 @@ class MissionNode(Node):
         )
 
     # -- parameters -------------------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        p = self.declare_parameter
-        p("record_dir", "~/.ros/scoop_missions", _describe("directory of the missions' MCAP records"))
-        p(
-            "calibrate_on_start",
-            True,
-            _describe(
-                "move the empty scoop to the measuring pose and calibrate the volume measurement "
-                "before a new mission's first scoop; a resumed mission's scoop is moved to the "
-                "measuring pose first (its node may have died mid-scoop)"
-            ),
-        )
-        p("default_policy", "codega-ucb", _describe(f"policy of goals that name none: {', '.join(POLICIES)}"))
-        p("default_gamma", 2.0, _describe("UCB weight of goals with a negative gamma", 0.0, 100.0))
-        p(
-            "max_plan_tries",
-            100,
-            _describe("how far down the ranking planning may go", 1, 11520, integer=True),
-        )
-        p(
-            "max_screen_tries",
-            2000,
-            _describe("how many distinct scoop paths one attempt may screen locally", 0, 11520, integer=True),
-        )
-        p(
-            "screen_plans",
-            True,
-            _describe(
-                "screen ranked actions with the planner core in this node (from /joint_states) "
-                "and send only feasible ones to the trajectory node"
-            ),
-        )
-        g = _DEFAULT_GRID
-        p("grid.x_count", g.x_count, _describe("grid x positions", 1, 200, integer=True))
-        p("grid.x_step", g.x_step, _describe("grid x spacing, m", 0.001, 0.5))
-        p("grid.y_count", g.y_count, _describe("grid y positions", 1, 200, integer=True))
-        p("grid.y_step", g.y_step, _describe("grid y spacing, m", 0.001, 0.5))
-        p("grid.center", list(g.center), _describe("grid centre [x, y] in the tray frame, m"))
-        p("grid.yaw_count", g.yaw_count, _describe("yaws 2 pi / yaw_count apart", 1, 72, integer=True))
-        p("grid.depths", list(g.depths), _describe("scoop depths, m, each in [0.03, 0.08]"))
-        p("grid.stiffnesses", list(g.stiffnesses), _describe("stiffnesses: 0 soft, 1 hard"))
-        p("grid.tray_margin", 0.02, _describe("clearance of every sweep from the tray walls, m", 0.0, 0.2))
-        p("tray.size", list(CELL.tray_size), _describe("tray inner length, width, height, m (cell.yaml)"))
-        p("models.codega_ucb", "", _describe("scorer model of codega-ucb; empty = the scorer's default"))
-        p("models.greedy", "", _describe("scorer model of greedy (the non-adaptive mean); empty = default"))
-        c = _DEFAULT_PORTS
-        for key in ("capture", "patches", "score", "plan", "execute", "measure"):
-            p(f"services.{key}", getattr(c, key), _describe(f"name of the {key} service/action"))
-            p(f"timeouts.{key}", getattr(c, f"{key}_timeout"), _describe(f"timeout of {key}, s", 0.1, 3600.0))
-        p("services.calibrate", c.calibrate, _describe("name of the empty-scoop calibration service"))
-        p(
-            "joint_states_topic",
-            c.joint_states,
-            _describe("the arm's joint states (start of the calibration move)"),
-        )
-        p(
-            "timeouts.wait_for_server",
-            c.wait_for_server,
-            _describe("wait for a server to appear, s", 0.0, 600.0),
-        )
-        p("execute.max_force", 0.0, _describe("ExecuteScoop force limit, N; 0 = driver default", 0.0, 1000.0))
-        p(
-            "execute.max_tracking_error",
-            0.0,
-            _describe("ExecuteScoop tracking limit, m; 0 = default", 0.0, 1.0),
-        )
-
     def _parameter_values(self) -> dict:
         """Every parameter of this node (name -> value), as the record's header keeps them."""
         return {
@@ -195,20 +236,15 @@ class MissionNode(Node):
         spec, bounds = self._grid_spec(overrides)
         return deployment_grid(spec, bounds)
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        overrides = {p.name: p.value for p in params}
-        if why := non_finite_parameter(overrides):
-            return SetParametersResult(successful=False, reason=why)
+    def _check_parameters(self, changes: dict) -> str:
+        """On set: the grid the changed grid.* / tray.* parameters give must be valid (nothing to
+        apply: every parameter is read where it is used)."""
         try:
-            if any(k.startswith(("grid.", "tray.")) for k in overrides):
-                self._grid(overrides)
-            if "default_policy" in overrides:
-                policy_spec(str(overrides["default_policy"]))
-            if "record_dir" in overrides and not str(overrides["record_dir"]).strip():
-                raise PlannerError("record_dir is empty: give a directory for the mission records")
+            if any(k.startswith(("grid.", "tray.")) for k in changes):
+                self._grid(changes)
         except (PlannerError, TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
+            return str(err)
+        return ""
 
     def _record_dir(self) -> Path:
         return Path(str(self.get_parameter("record_dir").value)).expanduser()
@@ -401,20 +437,15 @@ class MissionNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = MissionNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.ports.stop.set()  # a running mission ends at its next wait; its record stays complete
-        executor.shutdown(timeout_sec=5.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run(
+        MissionNode,
+        args=args,
+        executor="multi",
+        threads=4,
+        # a running mission ends at its next wait; its record stays complete
+        on_stop=lambda node: node.ports.stop.set(),
+        shutdown_timeout=5.0,
+    )
 
 
 if __name__ == "__main__":
