@@ -9,9 +9,9 @@
 
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -21,6 +21,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>rcl_interfaces</test_depend>
   <test_depend>scoop_planner</test_depend>
   <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -24,18 +24,13 @@ sentence; the simulation keeps running.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 
 import numpy as np
-import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -44,6 +39,7 @@ from std_msgs.msg import Header
 
 from scoop_msgs.msg import ScoopGroundTruth
 from scoop_msgs.srv import ResetTerrain
+from scoop_node import Param, Parameters, run
 from scoop_sim import conversions as conv
 from scoop_sim.errors import SimError, UnknownCompositionError, UnknownMaterialError
 from scoop_sim.feedforward import TargetTwistEstimator
@@ -61,20 +57,33 @@ LATCHED = QoSProfile(
 )
 
 
-def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=text,
-        read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)],
-    )
+CONTROLLER_PARAMETERS = (  # the FZI cartesian_compliance_controller's names
+    Param("end_effector_link", "str", "scoop_tip", "tool frame", read_only=True),
+    Param("robot_base_link", "str", "base_link", "target frame", read_only=True),
+    *(
+        Param(
+            f"stiffness.{name}",
+            "float",
+            750.0 if name.startswith("trans") else 20.0,
+            f"{'N/m' if name.startswith('trans') else 'Nm/rad'}, stiffness along/about base_link {name[-1]}",
+            range=TRANS_RANGE if name.startswith("trans") else ROT_RANGE,
+        )
+        for name in STIFFNESS_PARAMS
+    ),
+)
 
-
-def _int_desc(text: str, lo: int, hi: int, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=text,
-        read_only=read_only,
-        integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)],
-    )
+PARAMETERS = (
+    Param("seed", "int", 0, "seed of the first terrain", range=(0, 2**31 - 1), read_only=True),
+    Param(
+        "terrain_spec", "str", "", "YAML terrain spec of the first terrain; empty = from seed", read_only=True
+    ),
+    Param("width", "int", 640, "camera image width, px", range=(64, 1920), read_only=True),
+    Param("height", "int", 480, "camera image height, px", range=(48, 1080), read_only=True),
+    Param("real_time_factor", "float", 1.0, "simulated seconds per wall second", range=(0.05, 20.0)),
+    Param("camera_rate", "float", 2.0, "Hz, colour+depth+info rate (0 = off)", range=(0.0, 30.0)),
+    Param("state_rate", "float", 100.0, "Hz, joint_states, current_pose and wrench rate", range=(1.0, 500.0)),
+    Param("camera_frame", "str", "camera_color_optical_frame", "optical frame id", read_only=True),
+)
 
 
 def controller_arguments(argv: list[str]) -> list[str]:
@@ -102,25 +111,8 @@ class ComplianceControllerNode(Node):
         # its own arguments: a process-wide `-r __node:=scoop_sim` must not rename this node too
         super().__init__("cartesian_compliance_controller", cli_args=cli_args, use_global_arguments=False)
         self.sim = sim
-        self.declare_parameter(
-            "end_effector_link", "scoop_tip", ParameterDescriptor(description="tool frame", read_only=True)
-        )
-        self.declare_parameter(
-            "robot_base_link", "base_link", ParameterDescriptor(description="target frame", read_only=True)
-        )
-        for name in STIFFNESS_PARAMS:
-            lo, hi = TRANS_RANGE if name.startswith("trans") else ROT_RANGE
-            unit = "N/m" if name.startswith("trans") else "Nm/rad"
-            default = 750.0 if name.startswith("trans") else 20.0
-            self.declare_parameter(
-                f"stiffness.{name}",
-                default,
-                _float_desc(f"{unit}, stiffness along/about base_link {name[-1]}", lo, hi),
-            )
-        self.add_on_set_parameters_callback(self._on_set)
-        self._apply_stiffness(
-            {f"stiffness.{n}": self.get_parameter(f"stiffness.{n}").value for n in STIFFNESS_PARAMS}
-        )
+        self.params = Parameters(self, CONTROLLER_PARAMETERS, apply=self._on_stiffness)
+        self._on_stiffness({})
         self.create_subscription(PoseStamped, "~/target_frame", self._on_target, 10)
         self.pose_pub = self.create_publisher(PoseStamped, "~/current_pose", 10)
         self.wrench_pub = self.create_publisher(WrenchStamped, "~/ft_sensor_wrench", 10)
@@ -132,23 +124,10 @@ class ComplianceControllerNode(Node):
         self._twist_fed = False
         self.time_scale = 1.0  # simulated s per ROS-clock s (the node's real-time factor)
 
-    def _on_set(self, params) -> SetParametersResult:
-        values = {}
-        for p in params:
-            if p.name.startswith("stiffness."):
-                v = p.value
-                if not isinstance(v, float | int) or not math.isfinite(float(v)):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be a finite number")
-                values[p.name] = float(v)
-        if values:
-            current = {f"stiffness.{n}": self.get_parameter(f"stiffness.{n}").value for n in STIFFNESS_PARAMS}
-            current.update(values)
-            self._apply_stiffness(current)
-        return SetParametersResult(successful=True)
-
-    def _apply_stiffness(self, values: dict) -> None:
-        trans = [float(values[f"stiffness.trans_{a}"]) for a in "xyz"]
-        rot = [float(values[f"stiffness.rot_{a}"]) for a in "xyz"]
+    def _on_stiffness(self, _changes: dict) -> None:
+        """After set (and at start): the simulator's impedance takes the stiffness parameters."""
+        trans = [float(self.params[f"stiffness.trans_{a}"]) for a in "xyz"]
+        rot = [float(self.params[f"stiffness.rot_{a}"]) for a in "xyz"]
         self.sim.set_stiffness(np.array(trans), np.array(rot))
 
     def _on_target(self, msg: PoseStamped) -> None:
@@ -201,33 +180,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_sim")
-        self.declare_parameter(
-            "seed", 0, _int_desc("seed of the first terrain", 0, 2**31 - 1, read_only=True)
-        )
-        self.declare_parameter(
-            "terrain_spec",
-            "",
-            ParameterDescriptor(
-                description="YAML terrain spec of the first terrain; empty = from seed", read_only=True
-            ),
-        )
-        self.declare_parameter("width", 640, _int_desc("camera image width, px", 64, 1920, read_only=True))
-        self.declare_parameter("height", 480, _int_desc("camera image height, px", 48, 1080, read_only=True))
-        self.declare_parameter(
-            "real_time_factor", 1.0, _float_desc("simulated seconds per wall second", 0.05, 20.0)
-        )
-        self.declare_parameter(
-            "camera_rate", 2.0, _float_desc("Hz, colour+depth+info rate (0 = off)", 0.0, 30.0)
-        )
-        self.declare_parameter(
-            "state_rate", 100.0, _float_desc("Hz, joint_states, current_pose and wrench rate", 1.0, 500.0)
-        )
-        self.declare_parameter(
-            "camera_frame",
-            "camera_color_optical_frame",
-            ParameterDescriptor(description="optical frame id", read_only=True),
-        )
-        self.add_on_set_parameters_callback(self._on_set)
+        self.params = Parameters(self, PARAMETERS, apply=self._on_set)
         g = self.get_parameter
         self.sim = ScoopSim(width=g("width").value, height=g("height").value, seed=g("seed").value)
         if g("terrain_spec").value:
@@ -265,12 +218,11 @@ class SimNode(Node):
             raise SimError("the terrain spec must be a YAML mapping with 'composition' and 'materials'")
         return spec
 
-    def _on_set(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "real_time_factor":
-                self._wall0 = time.monotonic()
-                self._sim0 = self.sim.time
-        return SetParametersResult(successful=True)
+    def _on_set(self, changes: dict) -> None:
+        """After set: a new real-time factor counts from now."""
+        if "real_time_factor" in changes:
+            self._wall0 = time.monotonic()
+            self._sim0 = self.sim.time
 
     def _on_reset(self, req: ResetTerrain.Request, res: ResetTerrain.Response) -> ResetTerrain.Response:
         try:
@@ -379,24 +331,8 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = SimNode()
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    executor.add_node(node.controller)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():  # a real failure, not a publish racing the shutdown
-            raise
-    finally:
-        executor.shutdown()
-        node.controller.destroy_node()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # one single-threaded executor for /scoop_sim and its compliance-controller node
+    run(SimNode, args=args, executor="single", companions=lambda node: [node.controller])
 
 
 if __name__ == "__main__":
