@@ -43,10 +43,8 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -65,6 +63,7 @@ from scoop_arm_driver.stiffness import STIFFNESS_HARD, stiffness_parameters
 from scoop_arm_driver.stream_clock import FREE_PHASES, StreamClock
 from scoop_arm_driver.trajectory_stream import StreamSchedule
 from scoop_msgs.action import ExecuteScoop
+from scoop_node import Param, Parameters, run
 
 R = ExecuteScoop.Result
 _FLOATS = {  # name: (default, description, min, max)
@@ -89,6 +88,39 @@ _FLOATS = {  # name: (default, description, min, max)
     "stop_error": (0.08, "free-space tracking error at which streaming waits for the arm, m", 0.001, 1.0),
     "stall_timeout": (5.0, "longest wait for the arm to catch up before aborting, s", 0.1, 60.0),
 }
+
+
+def _not_zero(axis: list[float]) -> str:
+    return "" if any(axis) else "must be 3 finite numbers, not all 0"
+
+
+PARAMETERS = (
+    *(Param(name, "float", d, desc, range=(lo, hi)) for name, (d, desc, lo, hi) in _FLOATS.items()),
+    Param(
+        "controller",
+        "str",
+        "/cartesian_compliance_controller",
+        "the compliance controller node (topics and parameters)",
+        read_only=True,
+    ),
+    Param("base_frame", "str", "base_link", "frame of target and current poses", read_only=True),
+    Param(
+        "transfer_stiffness",
+        "int",
+        STIFFNESS_HARD,
+        "stiffness level of the free-space phases APPROACH and TO_MEASURE: 1 hard, 0 soft, -1 the goal's own",
+        range=(-1, 1),
+    ),
+    Param(
+        "up_axis",
+        "float[]",
+        [0.0, 0.0, 1.0],
+        "retract direction in the base frame (3, non-zero)",
+        length=3,
+        check=_not_zero,
+        constraint="not all 0",
+    ),
+)
 
 
 def _quat_angle(qa: np.ndarray, qb: np.ndarray) -> float:
@@ -127,38 +159,7 @@ class ArmDriverNode(Node):
 
     def __init__(self) -> None:
         super().__init__("scoop_arm_driver")
-        for name, (default, desc, lo, hi) in _FLOATS.items():
-            rng = FloatingPointRange(from_value=lo, to_value=hi, step=0.0)
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=desc, floating_point_range=[rng])
-            )
-        self.declare_parameter(
-            "controller",
-            "/cartesian_compliance_controller",
-            ParameterDescriptor(
-                description="the compliance controller node (topics and parameters)", read_only=True
-            ),
-        )
-        self.declare_parameter(
-            "base_frame",
-            "base_link",
-            ParameterDescriptor(description="frame of target and current poses", read_only=True),
-        )
-        self.declare_parameter(
-            "transfer_stiffness",
-            STIFFNESS_HARD,
-            ParameterDescriptor(
-                description="stiffness level of the free-space phases APPROACH and TO_MEASURE: "
-                "1 hard, 0 soft, -1 the goal's own",
-                integer_range=[IntegerRange(from_value=-1, to_value=1, step=1)],
-            ),
-        )
-        self.declare_parameter(
-            "up_axis",
-            [0.0, 0.0, 1.0],
-            ParameterDescriptor(description="retract direction in the base frame (3, non-zero)"),
-        )
-        self.add_on_set_parameters_callback(self._on_set)
+        self.params = Parameters(self, PARAMETERS)
         ctrl = self.get_parameter("controller").value.rstrip("/")
         self._base_frame = self.get_parameter("base_frame").value
         self._pose = _Latest()
@@ -183,16 +184,6 @@ class ArmDriverNode(Node):
     # ------------------------------------------------------------------ parameters and inputs
     def _p(self, name: str):
         return self.get_parameter(name).value
-
-    def _on_set(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "up_axis":
-                v = np.asarray(p.value, dtype=float)
-                if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
-                    return SetParametersResult(
-                        successful=False, reason="up_axis must be 3 finite numbers, not all 0"
-                    )
-        return SetParametersResult(successful=True)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self._pose.set(pose7_from_msg(msg))
@@ -470,30 +461,17 @@ SHUTDOWN_RETRACT_S = 4.0  # on SIGINT, the longest wait for a running scoop's re
 
 
 def main(args: list[str] | None = None) -> None:
-    import signal
-
-    from rclpy.signals import SignalHandlerOptions
-
-    # Our own SIGINT/SIGTERM handler: rclpy's would end the context at once, and a scoop in
-    # progress could not stream its retraction.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = ArmDriverNode()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: node.stopping.set())
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok() and not node.stopping.is_set():
-            executor.spin_once(timeout_sec=0.2)
-        end = time.monotonic() + SHUTDOWN_RETRACT_S
-        while node._busy.locked() and time.monotonic() < end and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)  # the retraction needs pose updates
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # SIGINT/SIGTERM set node.stopping instead of ending the context at once (rclpy's handler
+    # would), so a scoop in progress streams its retraction; the single-threaded executor
+    # serves the pose updates it needs meanwhile (see the module docstring for why single).
+    run(
+        ArmDriverNode,
+        args=args,
+        executor="single",
+        stop=lambda node: node.stopping,
+        drain=lambda node: node._busy.locked(),
+        drain_timeout=SHUTDOWN_RETRACT_S,
+    )
 
 
 if __name__ == "__main__":
