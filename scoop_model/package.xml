@@ -8,9 +8,9 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-gpytorch</exec_depend>
   <exec_depend>python3-linear-operator</exec_depend>
@@ -22,6 +22,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
 
+  <test_depend>rcl_interfaces</test_depend>
   <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>
 

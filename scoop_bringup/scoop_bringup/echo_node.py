@@ -13,16 +13,18 @@ from __future__ import annotations
 
 import time
 
-import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from scoop_bringup.message_fill import fill_message, interface_types, seed_of
+from scoop_node import Param, Parameters, run
 
 CANCEL_OFFSET = 1_000_003
+PARAMETERS = (
+    Param("feedback_count", "int", 3, "feedback messages sent per action goal", range=(0, 100)),
+    Param("feedback_period", "float", 0.1, "seconds between action feedbacks", range=(0.0, 10.0)),
+)
 
 
 def feedback_seed(goal_seed: int, index: int) -> int:
@@ -32,17 +34,7 @@ def feedback_seed(goal_seed: int, index: int) -> int:
 class EchoNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_echo")
-        self.declare_parameter(
-            "feedback_count",
-            3,
-            ParameterDescriptor(description="feedback messages sent per action goal (0..100)"),
-        )
-        self.declare_parameter(
-            "feedback_period",
-            0.1,
-            ParameterDescriptor(description="seconds between action feedbacks (0..10)"),
-        )
-        self.add_on_set_parameters_callback(self._validate)
+        self.params = Parameters(self, PARAMETERS)
         group = ReentrantCallbackGroup()
         types = interface_types("scoop_msgs")
         self._keep = []
@@ -75,18 +67,6 @@ class EchoNode(Node):
             f"echoing {len(types['msg'])} messages, {len(types['srv'])} services, {len(types['action'])} actions"
         )
 
-    def _validate(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "feedback_count" and not (isinstance(p.value, int) and 0 <= p.value <= 100):
-                return SetParametersResult(
-                    successful=False, reason="feedback_count must be an integer in 0..100"
-                )
-            if p.name == "feedback_period" and not (isinstance(p.value, float) and 0.0 <= p.value <= 10.0):
-                return SetParametersResult(
-                    successful=False, reason="feedback_period must be a float in 0..10 s"
-                )
-        return SetParametersResult(successful=True)
-
     def _make_service(self, cls):
         def handle(request, response):
             return fill_message(response, seed_of(request))
@@ -115,20 +95,8 @@ class EchoNode(Node):
         return execute
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = EchoNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> None:
+    run(EchoNode, args=args, executor="multi", threads=4)
 
 
 if __name__ == "__main__":

@@ -25,15 +25,11 @@ code 2; at run time the parameter change is refused with it and the old models s
 from __future__ import annotations
 
 import queue
-import sys
 import threading
 from pathlib import Path
 
-import rclpy
 import torch
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -44,6 +40,7 @@ from scoop_model.model_files import load_one_model
 from scoop_model.model_io import LoadedModel
 from scoop_model.scoring import Scorer, ScoreStatus, ScoringError
 from scoop_msgs.srv import ScoreActions
+from scoop_node import Param, Parameters, run
 
 
 def default_model_path() -> str:
@@ -59,12 +56,24 @@ def default_model_path() -> str:
     return str(Path(__file__).resolve().parents[1] / "models" / "default.json")
 
 
-def _int_range(lo: int, hi: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=lo, to_value=hi, step=1)]
-
-
 REQUEST_QUEUE_DEPTH = 100  # middleware history of ~/score_actions: above max_pending's maximum
 MAX_PENDING_LIMIT = 64
+_MODEL_PARAMETERS = ("model_path", "extra_models")
+
+PARAMETERS = (
+    Param("model_path", "str", "", "default model header (.json); empty = the package's default model"),
+    Param("extra_models", "str[]", [""], "more models, each 'name=path', selected by request.model"),
+    Param("max_candidates", "int", 20000, "most candidate actions per request", range=(1, 200000)),
+    Param("cache_size", "int", 8, "observations whose CNN features are cached", range=(1, 64)),
+    Param("num_threads", "int", 2, "torch CPU threads", range=(1, 64)),
+    Param(
+        "max_pending",
+        "int",
+        16,
+        "requests that may wait while one is scored; more are answered BUSY",
+        range=(0, MAX_PENDING_LIMIT),
+    ),
+)
 
 
 def load_models(model_path: str, extra: list[str]) -> tuple[dict[str, LoadedModel], str]:
@@ -93,45 +102,8 @@ class _Job:
 class ScoringNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_scorer")
-        self.declare_parameter(
-            "model_path",
-            "",
-            ParameterDescriptor(
-                description="default model header (.json); empty = the package's default model"
-            ),
-        )
-        self.declare_parameter(
-            "extra_models",
-            [""],
-            ParameterDescriptor(description="more models, each 'name=path', selected by request.model"),
-        )
-        self.declare_parameter(
-            "max_candidates",
-            20000,
-            ParameterDescriptor(
-                description="most candidate actions per request", integer_range=_int_range(1, 200000)
-            ),
-        )
-        self.declare_parameter(
-            "cache_size",
-            8,
-            ParameterDescriptor(
-                description="observations whose CNN features are cached", integer_range=_int_range(1, 64)
-            ),
-        )
-        self.declare_parameter(
-            "num_threads",
-            2,
-            ParameterDescriptor(description="torch CPU threads", integer_range=_int_range(1, 64)),
-        )
-        self.declare_parameter(
-            "max_pending",
-            16,
-            ParameterDescriptor(
-                description="requests that may wait while one is scored; more are answered BUSY",
-                integer_range=_int_range(0, MAX_PENDING_LIMIT),
-            ),
-        )
+        self.params = Parameters(self, PARAMETERS, validate=self._check, apply=self._apply)
+        self._loaded: tuple[tuple, dict[str, LoadedModel], str] | None = None  # validated, not applied
         torch.set_num_threads(self.get_parameter("num_threads").value)
         models, default = load_models(
             self.get_parameter("model_path").value, list(self.get_parameter("extra_models").value)
@@ -149,7 +121,6 @@ class ScoringNode(Node):
         self._wake = self.create_guard_condition(lambda: None)  # the executor polls finished jobs
         self._worker = threading.Thread(target=self._work, name="scorer", daemon=True)
         self._worker.start()
-        self.add_on_set_parameters_callback(self._on_set)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=REQUEST_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE
         )
@@ -164,26 +135,35 @@ class ScoringNode(Node):
             f"serving {self.resolve_service_name('~/score_actions')} with models {', '.join(models)} (default {default})"
         )
 
-    def _on_set(self, params) -> SetParametersResult:
-        values = {p.name: p.value for p in params}
-        model_path = values.get("model_path", self.get_parameter("model_path").value)
-        extra = values.get("extra_models", self.get_parameter("extra_models").value)
-        if "model_path" in values or "extra_models" in values:
-            try:
-                models, default = load_models(model_path, list(extra))
-            except ModelError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+    def _check(self, changes: dict) -> str:
+        """On set: new models must load (the old ones stay until they do)."""
+        if not any(name in changes for name in _MODEL_PARAMETERS):
+            return ""
+        values = self.params.values(changes)
+        key = (values["model_path"], tuple(values["extra_models"]))
+        try:
+            models, default = load_models(key[0], list(key[1]))
+        except ModelError as exc:
+            return str(exc)
+        self._loaded = (key, models, default)
+        return ""
+
+    def _apply(self, changes: dict) -> None:
+        """After set: score with the loaded models and the new limits."""
+        if any(name in changes for name in _MODEL_PARAMETERS):
+            key = (self.params["model_path"], tuple(self.params["extra_models"]))
+            loaded, self._loaded = self._loaded, None
+            models, default = loaded[1:] if loaded and loaded[0] == key else load_models(key[0], list(key[1]))
             self.scorer = Scorer(models, default, self.scorer.max_candidates, self.scorer.cache_size)
-        if "max_candidates" in values:
-            self.scorer.max_candidates = int(values["max_candidates"])
-        if "cache_size" in values:
-            self.scorer.cache_size = int(values["cache_size"])
+        if "max_candidates" in changes:
+            self.scorer.max_candidates = int(changes["max_candidates"])
+        if "cache_size" in changes:
+            self.scorer.cache_size = int(changes["cache_size"])
             self.scorer.clear_cache()
-        if "num_threads" in values:
-            torch.set_num_threads(int(values["num_threads"]))
-        if "max_pending" in values:
-            self.max_pending = int(values["max_pending"])
-        return SetParametersResult(successful=True)
+        if "num_threads" in changes:
+            torch.set_num_threads(int(changes["num_threads"]))
+        if "max_pending" in changes:
+            self.max_pending = int(changes["max_pending"])
 
     async def _score(
         self, request: ScoreActions.Request, response: ScoreActions.Response
@@ -238,20 +218,8 @@ class ScoringNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = ScoringNode()
-    except ModelError as exc:
-        print(f"scoring_node: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # a model that does not load is a configuration error: one line, exit code 2
+    run(ScoringNode, args=args, executor="single", startup_errors=(ModelError,))
 
 
 if __name__ == "__main__":
