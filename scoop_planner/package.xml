@@ -10,10 +10,9 @@
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
-  <exec_depend>scoop_model</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -24,6 +23,7 @@
   <exec_depend>python3-ruckig</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 
+  <test_depend>rcl_interfaces</test_depend>
   <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>
 
