@@ -13,6 +13,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
+  <test_depend>scoop_description</test_depend>
   <test_depend>scoop_sim</test_depend>
   <test_depend>scoop_planner</test_depend>
   <test_depend>scoop_bringup</test_depend>

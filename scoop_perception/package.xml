@@ -17,7 +17,6 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
 
   <test_depend>scoop_bringup</test_depend>
   <test_depend>python3-pytest</test_depend>

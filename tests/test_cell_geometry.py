@@ -29,10 +29,9 @@ def test_the_installed_description_is_the_source_file():
 
 
 def test_simulator_uses_the_description():
-    from scoop_sim import robot
-    from scoop_sim.cell import CELL as sim
+    from scoop_sim import robot, sim
 
-    assert sim is CELL
+    assert sim.CELL is CELL and robot.CELL is CELL
     assert (robot.UR5E_A, robot.UR5E_D, robot.UR5E_ALPHA) == (UR5E.dh_a, UR5E.dh_d, UR5E.dh_alpha)
     assert robot.JOINT_NAMES == UR5E.joint_names
     assert robot.JOINT_LIMITS == tuple(zip(UR5E.joint_lower, UR5E.joint_upper, strict=True))
@@ -84,15 +83,37 @@ def test_the_dh_numbers_appear_in_one_source_file():
     assert found == {"scoop_description/config/ur5e.yaml"}
 
 
-def test_pose_conventions_agree_across_packages():
-    """The three pose-vector -> matrix conversions read [x, y, z, roll, pitch, yaw] alike."""
-    from scoop_perception.poses import pose_to_matrix as perception_pose
-    from scoop_planner.rigid_transforms import matrix_from_pose as planner_pose
-    from scoop_sim.cell import pose_to_matrix as sim_pose
+def test_pose_conversions_are_written_once():
+    """Pose vectors and quaternions become matrices in scoop_description.transforms only: no other
+    source file converts [x, y, z, roll, pitch, yaw] ("xyz" Euler angles) or quaternions itself."""
+    pattern = re.compile(r"""from_euler\(\s*["']xyz|as_euler\(|from_quat\(|as_quat\(""")
+    found = set()
+    for path in [*ROOT.glob("scoop_*/**/*.py"), *ROOT.glob("tests/*.py")]:
+        if {"build", "install", "log"} & set(path.relative_to(ROOT).parts) or path.name == pathlib.Path(
+            __file__
+        ).name:
+            continue
+        if pattern.search(path.read_text()):
+            found.add(str(path.relative_to(ROOT)))
+    assert found == {"scoop_description/scoop_description/transforms.py"}
+
+
+def test_pose_conventions_round_trip():
+    """[x, y, z, roll, pitch, yaw] is fixed-axis XYZ (R = Rz Ry Rx); pose7 and pose vectors round-trip."""
+    from scoop_description.transforms import (
+        matrix_from_pose,
+        matrix_from_pose7,
+        pose7_from_matrix,
+        pose_from_matrix,
+        rot_x,
+        rot_y,
+        rot_z,
+    )
 
     rng = np.random.default_rng(0)
     for _ in range(20):
-        pose = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-np.pi, np.pi, 3)])
-        T = sim_pose(pose)
-        assert np.allclose(perception_pose(pose), T)
-        assert np.allclose(planner_pose(pose), T)
+        pose = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-np.pi / 2 + 0.1, np.pi / 2 - 0.1, 3)])
+        T = matrix_from_pose(pose)
+        assert np.allclose(T[:3, :3], rot_z(pose[5]) @ rot_y(pose[4]) @ rot_x(pose[3]))
+        assert np.allclose(pose_from_matrix(T), pose)
+        assert np.allclose(matrix_from_pose7(pose7_from_matrix(T)), T)

@@ -25,9 +25,15 @@ from scoop_arm_driver.limit_monitor import LimitMonitor
 from scoop_arm_driver.retract import retract_schedule
 from scoop_arm_driver.stream_clock import FREE_PHASES, StreamClock
 from scoop_arm_driver.trajectory_stream import StreamSchedule
+from scoop_description import CELL
+from scoop_description.transforms import (
+    matrix_from_pose7,
+    pose7_from_matrix,
+    rotation_angle,
+    rotation_from_quaternion,
+)
 from scoop_planner.measure_move import plan_to_measure
 from scoop_planner.scoop_motion import PHASE_CLOSE, PHASE_TO_MEASURE, scoop_trajectory
-from scoop_sim.cell import CELL
 from scoop_sim.impedance import HARD, SOFT
 from scoop_sim.sim import Q_READY, ScoopSim
 
@@ -54,14 +60,8 @@ def sim() -> ScoopSim:
     s.close()
 
 
-def _pose7(T: np.ndarray) -> np.ndarray:
-    return np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
-
-
-def _matrix(pose7: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = Rotation.from_quat(pose7[3:]).as_matrix(), pose7[:3]
-    return T
+_pose7 = pose7_from_matrix
+_matrix = matrix_from_pose7
 
 
 def _measured(sim: ScoopSim) -> np.ndarray:
@@ -103,9 +103,11 @@ def _stream(sim: ScoopSim, schedule: StreamSchedule, contact: tuple[float, float
             if monitor is None:
                 return "done", phase, ""
             settle += PERIOD  # the driver's final settle
-            turn = Rotation.from_quat(measured[3:]).inv() * Rotation.from_quat(target[3:])
+            turn = rotation_angle(
+                rotation_from_quaternion(measured[3:]), rotation_from_quaternion(target[3:])
+            )
             near = np.linalg.norm(measured[:3] - target[:3]) <= SETTLE_TOLERANCE
-            close = near and np.linalg.norm(turn.as_rotvec()) <= SETTLE_ANGLE
+            close = near and turn <= SETTLE_ANGLE
             if close or settle >= SETTLE_TIME:
                 return "done", phase, ""
     return "abort", phase, f"the stream crawled: {t:.1f} of {schedule.duration:.1f} s after 30 s more"

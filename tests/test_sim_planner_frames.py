@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 import yaml
 
+from scoop_description.transforms import rotation_angle
 from scoop_planner.cell_geometry import CellGeometry
-from scoop_planner.rigid_transforms import rotation_angle
 from scoop_planner.ur5e_kinematics import DEFAULT_LOWER, DEFAULT_UPPER, JOINT_NAMES, UR5eKinematics
 
 CELL_YAML = pathlib.Path(__file__).resolve().parents[1] / "scoop_description" / "config" / "cell.yaml"

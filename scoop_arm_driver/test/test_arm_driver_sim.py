@@ -28,11 +28,11 @@ from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scoop_bringup.testing import call, get_result, send_goal, wait_for_action, wait_for_service
+from scoop_description.transforms import matrix_from_pose7, rotation_angle
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopAction, ScoopGroundTruth, ScoopTrajectory
 from scoop_msgs.srv import PlanScoopTrajectory, ResetTerrain
 from scoop_planner.cell_geometry import CellGeometry
-from scoop_planner.rigid_transforms import matrix_from_pose7, rotation_angle
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 R = ExecuteScoop.Result

@@ -33,8 +33,8 @@ from scoop_model.cli_args import finite_or_none, float_in, int_in
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_msgs.srv import CaptureObservation, ResetTerrain
+from scoop_perception.conversions import observation_from_msg
 from scoop_perception.tray_geometry import tray_to_pixel
-from scoop_planner.conversions import observation_arrays
 from scoop_planner.decision import POLICIES
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
@@ -347,7 +347,8 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
         if cap.error_code != 0:
             print(f"[mission] capture failed: {cap.error_msg}")
             return 1
-        rgb, _depth, K, T = observation_arrays(cap.observation)
+        first = observation_from_msg(cap.observation)
+        rgb, K, T = first.rgb, first.K, first.T_tray_camera
 
         printed: set[tuple[int, int, float]] = set()
         lock = threading.Lock()

@@ -19,14 +19,13 @@ from typing import Any
 import numpy as np
 
 from scoop_model.scoring import ScoreRequest
-from scoop_perception.observation import Observation as PerceptionObservation
+from scoop_perception.observation import Observation
 from scoop_perception.patch_service import PatchExtractor
 from scoop_planner.action_grid import ActionGrid
 from scoop_planner.mission import (
     Action,
     ExecutionReport,
     MissionCode,
-    Observation,
     Patches,
     PlanResult,
     Posterior,
@@ -61,7 +60,7 @@ class SimPorts:
 
     def observe(self) -> Observation:
         rgb, depth = self.sim.render()
-        obs = PerceptionObservation(
+        return Observation(
             observation_id=f"sim-{next(_ids)}",
             stamp=time.time(),
             frame_id="camera_color_optical_frame",
@@ -70,11 +69,10 @@ class SimPorts:
             K=np.asarray(self.sim.intrinsics, dtype=np.float64),
             T_tray_camera=np.asarray(self.sim.T_tray_camera, dtype=np.float64),
         )
-        return Observation(obs.observation_id, obs)
 
     def extract_patches(self, observation: Observation, grid: ActionGrid) -> Patches:
         try:
-            res = self.extractor.extract(observation.data, grid.start_x, grid.start_y, grid.start_yaw)
+            res = self.extractor.extract(observation, grid.start_x, grid.start_y, grid.start_yaw)
         except Exception as err:
             raise StageError(MissionCode.PERCEPTION_FAILED, f"patch extraction: {err}") from err
         return Patches(res.patches, res.surface_z)
@@ -92,7 +90,7 @@ class SimPorts:
             stiffness=grid.stiffness,
             patches=patches.patches,
             model=self.model,
-            observation_id=observation.id,
+            observation_id=observation.observation_id,
         )
         if len(support):
             req.support_patches = support.patches
@@ -106,7 +104,7 @@ class SimPorts:
         return Posterior(np.asarray(res.mean, dtype=np.float64), np.asarray(res.std, dtype=np.float64))
 
     def height_map(self, observation: Observation) -> HeightMap:
-        hm = self.extractor.height_map(observation.data)
+        hm = self.extractor.height_map(observation)
         return height_map_from_cells(hm.heights, hm.grid.x_min, hm.grid.y_min, hm.grid.resolution)
 
     def plan(self, action: Action, surface_z: float) -> PlanResult:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from scoop_description import CELL
-from scoop_perception.poses import pose_to_matrix
+from scoop_description.transforms import matrix_from_pose
 
 TRAY_SIZE = CELL.tray_size
 """Inner length (x), width (y) and wall height (z) of the tray, m."""
@@ -39,9 +39,9 @@ def K_cell() -> np.ndarray:
 
 def T_tray_camera_cell() -> np.ndarray:
     """4x4 pose of the cell camera's optical frame in the tray frame."""
-    return pose_to_matrix(T_TRAY_CAMERA_POSE)
+    return matrix_from_pose(T_TRAY_CAMERA_POSE)
 
 
 def T_tray_measure_cell() -> np.ndarray:
     """4x4 measuring pose of `scoop_tip` in the tray frame."""
-    return pose_to_matrix(T_TRAY_MEASURE_POSE)
+    return matrix_from_pose(T_TRAY_MEASURE_POSE)

@@ -14,10 +14,10 @@ from geometry_msgs.msg import Pose
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from scoop_description.transforms import TransformError, quaternion_from_rotation, rotation_from_quaternion
 from scoop_msgs.msg import RGBDObservation
-from scoop_perception.errors import InvalidImageError
+from scoop_perception.errors import InvalidImageError, InvalidInputError
 from scoop_perception.observation import Observation
-from scoop_perception.poses import quaternion_to_rotation, rotation_to_quaternion
 
 COLOR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8")
 DEPTH_ENCODINGS = ("16UC1", "32FC1")
@@ -153,20 +153,23 @@ def camera_info_from_intrinsics(K: np.ndarray, width: int, height: int, header: 
     )
 
 
-def matrix_from_pose(pose: Pose) -> np.ndarray:
-    """(4, 4) transform of a geometry_msgs/Pose."""
+def matrix_from_pose_msg(pose: Pose) -> np.ndarray:
+    """(4, 4) transform of a geometry_msgs/Pose; InvalidInputError for a zero or non-finite quaternion."""
     T = np.eye(4)
     q = pose.orientation
-    T[:3, :3] = quaternion_to_rotation((q.x, q.y, q.z, q.w))
+    try:
+        T[:3, :3] = rotation_from_quaternion((q.x, q.y, q.z, q.w))
+    except TransformError as err:
+        raise InvalidInputError(str(err)) from None
     T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
     return T
 
 
-def pose_from_matrix(T: np.ndarray) -> Pose:
+def pose_msg_from_matrix(T: np.ndarray) -> Pose:
     """geometry_msgs/Pose of a (4, 4) rigid transform."""
     pose = Pose()
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    qx, qy, qz, qw = rotation_to_quaternion(T[:3, :3])
+    qx, qy, qz, qw = quaternion_from_rotation(T[:3, :3])
     pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (
         float(qx),
         float(qy),
@@ -186,7 +189,7 @@ def observation_to_msg(observation: Observation) -> RGBDObservation:
         rgb=rgb_to_image(observation.rgb, header),
         depth=depth_to_image(observation.depth, header),
         camera_info=camera_info_from_intrinsics(observation.K, width, height, header),
-        t_tray_camera=pose_from_matrix(observation.T_tray_camera),
+        t_tray_camera=pose_msg_from_matrix(observation.T_tray_camera),
     )
 
 
@@ -212,5 +215,5 @@ def observation_from_msg(msg: RGBDObservation) -> Observation:
         rgb=rgb,
         depth=depth,
         K=K,
-        T_tray_camera=matrix_from_pose(msg.t_tray_camera),
+        T_tray_camera=matrix_from_pose_msg(msg.t_tray_camera),
     ).validate()

@@ -16,9 +16,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
+from scoop_description.transforms import TransformError, matrix_from_pose
 from scoop_perception import cell
 from scoop_perception.errors import PerceptionError
-from scoop_perception.poses import pose_to_matrix
 
 
 def declare(
@@ -67,8 +67,8 @@ def declare_cell(node: Node) -> None:
         for parameter in parameters:
             if parameter.name in ("cell.T_tray_camera", "cell.T_tray_measure"):
                 try:
-                    pose_to_matrix(parameter.value)
-                except PerceptionError as error:
+                    matrix_from_pose(parameter.value)
+                except (PerceptionError, TransformError) as error:
                     return SetParametersResult(successful=False, reason=f"{parameter.name}: {error}")
             if parameter.name == "tray.size":
                 values = list(parameter.value)
@@ -84,7 +84,7 @@ def declare_cell(node: Node) -> None:
 
 def pose_parameter(node: Node, name: str) -> np.ndarray:
     """(4, 4) transform of a [x, y, z, roll, pitch, yaw] parameter."""
-    return pose_to_matrix(node.get_parameter(name).value)
+    return matrix_from_pose(node.get_parameter(name).value)
 
 
 def wait_future(future, timeout_s: float) -> Any | None:

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scoop_description.transforms import invert_transform
 from scoop_perception import cell
 from scoop_perception.errors import InvalidInputError
-from scoop_perception.poses import invert_transform
 from scoop_perception.tray_geometry import GridSpec, check_intrinsics, check_transform
 
 

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from scoop_description.transforms import invert_transform
 from scoop_perception import cell
 from scoop_perception.errors import InvalidDepthError, InvalidImageError, InvalidInputError
-from scoop_perception.poses import invert_transform
 
 
 def check_intrinsics(K: np.ndarray) -> np.ndarray:

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scoop_description.transforms import invert_transform
 from scoop_perception import cell
 from scoop_perception.errors import InvalidDepthError, InvalidInputError
-from scoop_perception.poses import invert_transform
 from scoop_perception.tray_geometry import (
     GridSpec,
     HeightMap,

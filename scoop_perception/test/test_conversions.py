@@ -7,6 +7,7 @@ import pytest
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
+from scoop_description.transforms import matrix_from_pose
 from scoop_perception import cell
 from scoop_perception.conversions import (
     camera_info_from_intrinsics,
@@ -14,16 +15,15 @@ from scoop_perception.conversions import (
     depth_to_image,
     depth_to_image_mm,
     intrinsics_from_camera_info,
-    matrix_from_pose,
+    matrix_from_pose_msg,
     observation_from_msg,
     observation_to_msg,
-    pose_from_matrix,
+    pose_msg_from_matrix,
     rgb_from_image,
     rgb_to_image,
 )
 from scoop_perception.errors import InvalidImageError
 from scoop_perception.observation import Observation, new_observation_id
-from scoop_perception.poses import pose_to_matrix
 
 
 def test_images_round_trip_and_bgr_is_swapped() -> None:
@@ -63,8 +63,8 @@ def test_bad_images_give_sentences() -> None:
 
 
 def test_pose_and_observation_round_trip() -> None:
-    T = pose_to_matrix((0.1, -0.2, 0.9, np.pi, 0.05, 0.3))
-    assert np.allclose(matrix_from_pose(pose_from_matrix(T)), T)
+    T = matrix_from_pose((0.1, -0.2, 0.9, np.pi, 0.05, 0.3))
+    assert np.allclose(matrix_from_pose_msg(pose_msg_from_matrix(T)), T)
     rng = np.random.default_rng(1)
     observation = Observation(
         observation_id=new_observation_id(),

@@ -5,14 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scoop_description.transforms import (
+    matrix_from_pose,
+)
 from scoop_perception import cell
 from scoop_perception.errors import InvalidDepthError, InvalidImageError, InvalidInputError
-from scoop_perception.poses import (
-    invert_transform,
-    pose_to_matrix,
-    quaternion_to_rotation,
-    rotation_to_quaternion,
-)
 from scoop_perception.tray_geometry import (
     GridSpec,
     fill_nearest,
@@ -27,7 +24,7 @@ from scoop_perception.tray_geometry import (
 K = cell.K_cell()
 T_CELL = cell.T_tray_camera_cell()
 # An oblique camera: 0.25 m off to the side, tilted by 17 degrees, yawed, looking near the centre.
-T_OBLIQUE = pose_to_matrix((0.0, -0.25, 0.8, np.pi + 0.3, 0.0, 0.4))
+T_OBLIQUE = matrix_from_pose((0.0, -0.25, 0.8, np.pi + 0.3, 0.0, 0.4))
 
 
 def _plane_depth(T_tray_camera: np.ndarray, normal_offset: tuple[float, float, float]) -> np.ndarray:
@@ -154,15 +151,8 @@ def test_inside_tray() -> None:
     assert inside_tray(xy, margin=0.01).tolist() == [True, False, False, False]
 
 
-def test_pose_conversions_round_trip() -> None:
-    T = pose_to_matrix((0.1, 0.2, 0.3, 0.4, -0.5, 2.5))
-    q = rotation_to_quaternion(T[:3, :3])
-    assert np.allclose(quaternion_to_rotation(q), T[:3, :3])
-    assert np.allclose(invert_transform(T) @ T, np.eye(4))
-    # The cell camera looks straight down: optical z = -tray z.
-    assert np.allclose(T_CELL[:3, 2], (0.0, 0.0, -1.0))
-    with pytest.raises(InvalidInputError, match="6 finite numbers"):
-        pose_to_matrix((0.0, 1.0))
+def test_the_cell_camera_looks_straight_down() -> None:
+    assert np.allclose(T_CELL[:3, 2], (0.0, 0.0, -1.0))  # optical z = -tray z
 
 
 def test_yaw_with_intrinsics_only_scales_by_the_focal_lengths():

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scoop_description.transforms import matrix_from_pose
 from scoop_perception import cell
 from scoop_perception.errors import InvalidDepthError, InvalidInputError
-from scoop_perception.poses import pose_to_matrix
 from scoop_perception.synthetic_scene import SyntheticScoop, render
 from scoop_perception.volume import EmptyScoopReference, ScoopOpening, measure_volume
 
@@ -46,7 +46,7 @@ def test_occlusion_by_the_walls_limits_accuracy_for_mounds_at_the_cell_pose(refe
     scoop = SyntheticScoop(mound=0.02)
     _, depth = render(scoop.cloud(T_MEASURE), floor_z=0.05)
     assert measure_volume(depth, K, T_CAMERA, reference).volume == pytest.approx(scoop.volume, rel=0.10)
-    T_overhead = pose_to_matrix((0.0, 0.0, 0.40, 0.0, 0.0, 0.0))
+    T_overhead = matrix_from_pose((0.0, 0.0, 0.40, 0.0, 0.0, 0.0))
     _, empty = render(SyntheticScoop().cloud(T_overhead), floor_z=0.05)
     ref_overhead = EmptyScoopReference.from_frames([empty], K, T_CAMERA, T_overhead)
     _, depth = render(scoop.cloud(T_overhead), floor_z=0.05)
@@ -68,7 +68,7 @@ def test_calibration_averages_frames_and_holes_are_tolerated(reference) -> None:
 
 
 def test_no_scoop_in_view_is_an_error(reference) -> None:
-    _, depth = render(SyntheticScoop().cloud(pose_to_matrix((-0.3, 0.2, 0.4, 0, 0, 0))), floor_z=0.05)
+    _, depth = render(SyntheticScoop().cloud(matrix_from_pose((-0.3, 0.2, 0.4, 0, 0, 0))), floor_z=0.05)
     with pytest.raises(InvalidDepthError, match="scoop opening"):
         measure_volume(depth, K, T_CAMERA, reference)
     with pytest.raises(InvalidDepthError):

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_planner.errors import PlannerError
-from scoop_planner.rigid_transforms import matrix_from_pose
 
 __all__ = ["DEFAULT_POSES", "CellGeometry", "CellGeometryError"]
 

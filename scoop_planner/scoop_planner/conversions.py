@@ -10,10 +10,9 @@ import array
 
 import numpy as np
 
-from scoop_msgs.msg import RGBDObservation, ScoopAction, ScoopOutcome, ScoopTrajectory
+from scoop_msgs.msg import ScoopAction, ScoopOutcome, ScoopTrajectory
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import Action, Attempt, OutcomeCode
-from scoop_planner.rigid_transforms import rotation_from_quaternion, transform
 
 # == mission node =================================================================================
 
@@ -100,35 +99,6 @@ def patches_from_response(count: int, channels: int, height: int, width: int, da
             f"the patch extractor sent {flat.size} values for {count} x {channels} x {height} x {width} patches"
         )
     return flat.reshape(int(count), int(channels), int(height), int(width))
-
-
-def _image_array(img, dtype: np.dtype, channels: int) -> np.ndarray:
-    data = np.frombuffer(bytes(img.data), dtype=np.uint8)
-    itemsize = np.dtype(dtype).itemsize
-    if img.step < img.width * channels * itemsize or data.size < img.step * img.height:
-        raise PlannerError(f"image {img.width} x {img.height} with step {img.step} has {data.size} bytes")
-    rows = data[: img.step * img.height].reshape(img.height, img.step)[:, : img.width * channels * itemsize]
-    arr = np.ascontiguousarray(rows).view(np.dtype(dtype).newbyteorder(">" if img.is_bigendian else "<"))
-    return (
-        arr.reshape(img.height, img.width, channels) if channels > 1 else arr.reshape(img.height, img.width)
-    )
-
-
-def observation_arrays(obs: RGBDObservation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(rgb (H, W, 3) uint8, depth (H, W) float32 m, K (3, 3), T_tray_camera (4, 4)) of an observation."""
-    if obs.rgb.encoding != "rgb8" or obs.depth.encoding != "32FC1":
-        raise PlannerError(
-            f"observation encodings {obs.rgb.encoding!r} / {obs.depth.encoding!r}: expected 'rgb8' / '32FC1'"
-        )
-    rgb = _image_array(obs.rgb, np.uint8, 3)
-    depth = _image_array(obs.depth, np.float32, 1).astype(np.float32)
-    K = np.asarray(obs.camera_info.k, dtype=np.float64).reshape(3, 3)
-    p, q = obs.t_tray_camera.position, obs.t_tray_camera.orientation
-    quat = np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
-    if not np.linalg.norm(quat) > 0:
-        raise PlannerError("the observation's t_tray_camera has a zero quaternion")
-    T = transform(rotation_from_quaternion(quat), np.array([p.x, p.y, p.z]))
-    return rgb, depth, K, T
 
 
 # == trajectory node ==============================================================================

@@ -38,12 +38,13 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Any, Protocol
 
 import numpy as np
 
+from scoop_perception.observation import Observation
 from scoop_planner.action_grid import ActionGrid
+from scoop_planner.codes import MissionCode, OutcomeCode
 from scoop_planner.decision import Ranking, policy_spec, rank_actions, resolve_gamma
 from scoop_planner.errors import PlannerError
 from scoop_planner.vol_max import HeightMap, SweptVolumeModel, swept_intersection
@@ -51,30 +52,6 @@ from scoop_planner.vol_max import HeightMap, SweptVolumeModel, swept_intersectio
 DEFAULT_MAX_ATTEMPTS = 20
 MAX_THRESHOLD_VOLUME = 1.0  # m^3: above what any tray holds (the cell's is 0.9 x 0.6 x 0.2 m)
 MAX_GAMMA = 100.0  # the largest UCB weight a goal may ask for (as the node's default_gamma)
-
-
-class MissionCode(IntEnum):
-    """Result codes of a mission (the values of CollectSample's result constants)."""
-
-    SUCCESS = 0
-    BUDGET_EXHAUSTED = 1
-    CANCELED = 2
-    INVALID_GOAL = 3
-    PERCEPTION_FAILED = 4
-    SCORING_FAILED = 5
-    PLANNING_FAILED = 6
-    EXECUTION_FAILED = 7
-    MEASUREMENT_FAILED = 8
-    RECORD_FAILED = 9
-
-
-class OutcomeCode(IntEnum):
-    """Codes of one attempt's outcome (the values of ScoopOutcome's constants)."""
-
-    SUCCESS = 0
-    PLANNING_FAILED = 1
-    EXECUTION_FAILED = 2
-    MEASUREMENT_FAILED = 3
 
 
 class StageError(PlannerError):
@@ -95,14 +72,6 @@ class Action:
     yaw: float
     depth: float
     stiffness: int
-
-
-@dataclass(frozen=True)
-class Observation:
-    """A captured observation: its id and whatever the ports need (e.g. the message)."""
-
-    id: str
-    data: Any = None
 
 
 @dataclass(frozen=True)
@@ -577,7 +546,7 @@ class Mission:
     ) -> Attempt:
         return Attempt(
             attempt=n,
-            observation_id=observation.id,
+            observation_id=observation.observation_id,
             action=Action(*self.grid.action(index)),
             surface_z=float(surface[self.grid.patch_index[index]]),
             policy=self.spec.name,

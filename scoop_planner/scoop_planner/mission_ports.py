@@ -34,13 +34,15 @@ from scoop_msgs.srv import (
     ScoreActions,
 )
 from scoop_perception import tray_geometry
+from scoop_perception.conversions import observation_from_msg
+from scoop_perception.errors import PerceptionError
+from scoop_perception.observation import Observation
 from scoop_planner.action_grid import ActionGrid
 from scoop_planner.conversions import (
     action_to_msg,
     float32_array,
     float64_array,
     joints_from_joint_state,
-    observation_arrays,
     patches_from_response,
     trajectory_to_msg,
 )
@@ -50,7 +52,6 @@ from scoop_planner.mission import (
     Action,
     ExecutionReport,
     MissionCode,
-    Observation,
     Patches,
     PlanResult,
     Posterior,
@@ -61,7 +62,6 @@ from scoop_planner.scoop_path import PHASE_NAMES
 from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES, ScoopTrajectoryPlanner, TrajectoryError
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
-_PLAN_CODES = {1: "UNREACHABLE", 2: "JOINT_LIMIT", 3: "COLLISION", 4: "INVALID_REQUEST", 5: "DISCONTINUOUS"}
 BUSY_BACKOFF = (0.2, 3.0)  # s, first and longest wait before asking a busy server again
 _EXEC_SCOOPED = {ExecuteScoop.Result.FORCE_LIMIT, ExecuteScoop.Result.TRACKING_ERROR}
 
@@ -328,11 +328,16 @@ class RosPorts:
             raise StageError(
                 MissionCode.PERCEPTION_FAILED, f"capture failed ({res.error_code}): {res.error_msg}"
             )
-        return Observation(res.observation.id, res.observation)
+        try:
+            return observation_from_msg(res.observation)
+        except PerceptionError as err:
+            raise StageError(
+                MissionCode.PERCEPTION_FAILED, f"capture returned a bad observation: {err}"
+            ) from err
 
     def extract_patches(self, observation: Observation, grid: ActionGrid) -> Patches:
         req = ExtractPatches.Request()
-        req.observation_id = observation.id
+        req.observation_id = observation.observation_id
         req.x = float64_array(grid.start_x)
         req.y = float64_array(grid.start_y)
         req.yaw = float64_array(grid.start_yaw)
@@ -362,7 +367,7 @@ class RosPorts:
         p = patches.patches
         req = ScoreActions.Request()
         req.model = self.model
-        req.observation_id = observation.id
+        req.observation_id = observation.observation_id
         req.channels, req.height, req.width = (int(v) for v in p.shape[1:])
         req.patches = float32_array(p)
         req.patch_index = grid.patch_index.astype(np.uint32).tolist()
@@ -395,8 +400,7 @@ class RosPorts:
 
     def height_map(self, observation: Observation) -> HeightMap:
         try:
-            _rgb, depth, K, T = observation_arrays(observation.data)
-            hm = tray_geometry.height_map(depth, K, T)
+            hm = tray_geometry.height_map(observation.depth, observation.K, observation.T_tray_camera)
         except Exception as err:
             raise StageError(
                 MissionCode.PERCEPTION_FAILED, f"no height map from the observation: {err}"
@@ -413,7 +417,7 @@ class RosPorts:
         if res.error_code == PlanScoopTrajectory.Response.SUCCESS:
             return PlanResult(True, plan=res.trajectory)
         return PlanResult(
-            False, code=_PLAN_CODES.get(res.error_code, str(res.error_code)), message=res.error_msg
+            False, code=CODE_NAMES.get(res.error_code, str(res.error_code)), message=res.error_msg
         )
 
     def screen(self, action: Action, surface_z: float) -> str:

@@ -59,8 +59,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from scoop_description import CELL
+from scoop_description.transforms import interpolate_transform, rot_y, rot_z, rotation_angle, transform
 from scoop_planner.errors import PlannerError
-from scoop_planner.rigid_transforms import interpolate_transform, rot_y, rot_z, rotation_angle, transform
 
 __all__ = [
     "ATTACK_ANGLE",

@@ -43,11 +43,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description.transforms import pose7_from_matrix, rotation_angle
 from scoop_planner import scoop_path as sp
 from scoop_planner.cell_geometry import CellGeometry
+from scoop_planner.codes import PlanCode
 from scoop_planner.errors import PlannerError
 from scoop_planner.path_timing import JointLimits, JointMove, PathMove, TimingError
-from scoop_planner.rigid_transforms import pose7_from_matrix, rotation_angle
 from scoop_planner.tray_collision import TrayCollisionModel
 from scoop_planner.ur5e_kinematics import DEFAULT_LOWER, DEFAULT_UPPER, JOINT_NAMES, UR5eKinematics
 
@@ -65,21 +66,14 @@ __all__ = [
     "TrajectoryError",
 ]
 
-# PlanScoopTrajectory.srv error codes (checked against the service by the tests).
-SUCCESS = 0
-UNREACHABLE = 1
-JOINT_LIMIT = 2
-COLLISION = 3
-INVALID_REQUEST = 4
-DISCONTINUOUS = 5
-CODE_NAMES = {
-    SUCCESS: "SUCCESS",
-    UNREACHABLE: "UNREACHABLE",
-    JOINT_LIMIT: "JOINT_LIMIT",
-    COLLISION: "COLLISION",
-    INVALID_REQUEST: "INVALID_REQUEST",
-    DISCONTINUOUS: "DISCONTINUOUS",
-}
+# PlanScoopTrajectory.srv error codes (scoop_planner.codes reads them from the service).
+SUCCESS = PlanCode.SUCCESS
+UNREACHABLE = PlanCode.UNREACHABLE
+JOINT_LIMIT = PlanCode.JOINT_LIMIT
+COLLISION = PlanCode.COLLISION
+INVALID_REQUEST = PlanCode.INVALID_REQUEST
+DISCONTINUOUS = PlanCode.DISCONTINUOUS
+CODE_NAMES = {int(code): code.name for code in PlanCode}
 
 
 # The arm's rest configuration at the measuring pose (elbow up, wrist turned toward the tray):

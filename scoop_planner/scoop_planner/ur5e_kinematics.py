@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scoop_description import UR5E
+from scoop_description.transforms import rot_z, transform
 from scoop_planner.errors import PlannerError
-from scoop_planner.rigid_transforms import rot_z, transform
 
 __all__ = [
     "DH_A",

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from scoop_description import UR5E
+from scoop_description.transforms import matrix_from_pose, rotation_log
 from scoop_planner.errors import PlannerError
-from scoop_planner.rigid_transforms import matrix_from_pose, rotation_log
 from scoop_planner.ur5e_kinematics import UR5eKinematics
 
 TOOL = matrix_from_pose([0.0, 0.0, 0.16, 0.0, -math.pi / 2, 0.0])  # cell.T_flange_tip

@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
+from scoop_perception.observation import Observation
 from scoop_planner.action_grid import GridSpec, build_grid
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import (
     ExecutionReport,
     Mission,
     MissionCode,
-    Observation,
     OutcomeCode,
     Patches,
     PlanResult,
@@ -23,6 +23,19 @@ from scoop_planner.vol_max import HeightMap
 
 GRID = build_grid(GridSpec(x_count=3, y_count=2, yaw_count=4, depths=(0.03, 0.08)))  # 48 actions, 24 starts
 B = 1e-4
+
+
+def _observation(observation_id: str) -> Observation:
+    """A tiny blank observation (the fake ports read only its id)."""
+    return Observation(
+        observation_id,
+        0.0,
+        "camera",
+        np.zeros((4, 4, 3), np.uint8),
+        np.zeros((4, 4), np.float32),
+        np.eye(3),
+        np.eye(4),
+    )
 
 
 class FakeWorld:
@@ -43,7 +56,7 @@ class FakeWorld:
     def observe(self):
         self.events.append("observe")
         self.observations += 1
-        return Observation(f"obs-{self.observations}")
+        return _observation(f"obs-{self.observations}")
 
     def extract_patches(self, observation, grid):
         p = np.zeros((grid.n_starts, 4, 2, 2), np.float32)

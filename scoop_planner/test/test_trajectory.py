@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
+from scoop_description.transforms import matrix_from_pose, pose7_from_matrix
 from scoop_planner import trajectory as tj
 from scoop_planner.cell_geometry import CellGeometry
 from scoop_planner.path_timing import JointLimits, JointMove
-from scoop_planner.rigid_transforms import matrix_from_pose, pose7_from_matrix
 
 PLANNER = tj.ScoopTrajectoryPlanner()
 HOME = PLANNER.measure_pose_joints()  # the preferred branch: shoulder at -1.15 rad, elbow q3 < 0

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseStamped, WrenchStamped
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
+from scoop_description.transforms import quaternion_from_rotation, rotation_from_quaternion, transform
 from scoop_msgs.msg import ScoopGroundTruth
 from scoop_sim.materials import MATERIAL_NAMES
 
@@ -41,9 +41,9 @@ def camera_info(K: np.ndarray, width: int, height: int, header: Header) -> Camer
     return msg
 
 
-def matrix_to_pose(T: np.ndarray) -> Pose:
-    """4x4 -> geometry_msgs/Pose."""
-    x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+def pose_msg_from_matrix(T: np.ndarray) -> Pose:
+    """4x4 -> geometry_msgs/Pose (quaternion with w >= 0)."""
+    x, y, z, w = quaternion_from_rotation(T[:3, :3])
     p = Pose()
     p.position.x, p.position.y, p.position.z = (float(v) for v in T[:3, 3])
     p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (
@@ -55,24 +55,20 @@ def matrix_to_pose(T: np.ndarray) -> Pose:
     return p
 
 
-def pose_to_matrix(pose: Pose) -> np.ndarray:
-    """geometry_msgs/Pose -> 4x4; raises ValueError on NaN or a zero quaternion."""
+def matrix_from_pose_msg(pose: Pose) -> np.ndarray:
+    """geometry_msgs/Pose -> 4x4; raises ValueError on NaN or a quaternion far from unit norm."""
     p, o = pose.position, pose.orientation
     vals = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w], dtype=float)
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"the pose has non-finite values {vals.tolist()}")
-    q = vals[3:]
-    n = float(np.linalg.norm(q))
+    n = float(np.linalg.norm(vals[3:]))
     if n < 0.5 or n > 1.5:
         raise ValueError(f"the orientation quaternion has norm {n:.3g}; it must be a unit quaternion")
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(q / n).as_matrix()
-    T[:3, 3] = vals[:3]
-    return T
+    return transform(rotation_from_quaternion(vals[3:] / n), vals[:3])
 
 
 def pose_stamped(T: np.ndarray, header: Header) -> PoseStamped:
-    return PoseStamped(header=header, pose=matrix_to_pose(T))
+    return PoseStamped(header=header, pose=pose_msg_from_matrix(T))
 
 
 def wrench_stamped(force: np.ndarray, torque: np.ndarray, header: Header) -> WrenchStamped:

@@ -21,10 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from scoop_description import UR5E
-from scoop_sim.cell import CELL, pose_to_matrix
+from scoop_description import CELL, UR5E
+from scoop_description.transforms import matrix_from_pose, quaternion_from_rotation, rot_y
 
 UR5E_A = UR5E.dh_a  # m
 UR5E_D = UR5E.dh_d  # m
@@ -90,7 +89,7 @@ def _fmt(v: np.ndarray | tuple) -> str:
 
 
 def _quat(R: np.ndarray) -> str:
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    x, y, z, w = quaternion_from_rotation(R)
     return _fmt((w, x, y, z))
 
 
@@ -107,7 +106,7 @@ def scoop_geoms_xml() -> str:
     # the ramp rises from the flat bottom (z = -P at x = -R) to the cutting edge (z = 0 at x = 0):
     # its long axis is (cos, 0, sin)(ramp_pitch), i.e. a rotation about y by -ramp_pitch
     ramp_pitch = math.atan2(P, R)
-    ramp_q = _quat(Rotation.from_euler("y", -ramp_pitch).as_matrix())
+    ramp_q = _quat(rot_y(-ramp_pitch))
     flat = f'<geom name="scoop_bottom" type="box" size="{(L - R) / 2:.5g} {w / 2:.5g} {t / 2:.5g}" pos="{-(L + R) / 2:.5g} 0 {-P - t / 2:.5g}"/>'
     ramp = (
         f'<geom name="scoop_ramp" type="box" size="{ramp_len / 2:.5g} {w / 2:.5g} {t / 2:.5g}" '
@@ -133,8 +132,8 @@ def scoop_geoms_xml() -> str:
 
 def robot_body_xml() -> str:
     """The UR5e kinematic tree with the scoop, to be placed in a worldbody."""
-    T_tb = pose_to_matrix(CELL.T_tray_base)
-    T_fl_tip = pose_to_matrix(CELL.T_flange_tip)
+    T_tb = matrix_from_pose(CELL.T_tray_base)
+    T_fl_tip = matrix_from_pose(CELL.T_flange_tip)
     parts = [
         f'<body name="base_link" pos="{_fmt(T_tb[:3, 3])}" quat="{_quat(T_tb[:3, :3])}">',
         '<geom class="ur_visual" type="cylinder" size="0.075 0.045" pos="0 0 0.045" rgba="0.25 0.3 0.35 1"/>',

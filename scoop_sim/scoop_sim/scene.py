@@ -11,7 +11,8 @@ import math
 
 import mujoco
 
-from scoop_sim.cell import CELL, pose_to_matrix
+from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_sim.robot import robot_body_xml, robot_defaults_xml
 from scoop_sim.terrain import MAX_ELEVATION
 
@@ -28,7 +29,7 @@ def camera_fovy(height: int) -> float:
 def scene_xml(nx: int, ny: int, width: int = 640, height: int = 480, timestep: float = TIMESTEP) -> str:
     """Scene MJCF for a terrain grid of nx x ny vertices and a camera image of width x height."""
     sx, sy, sz = CELL.tray_size
-    T_cam = pose_to_matrix(CELL.T_tray_camera)
+    T_cam = matrix_from_pose(CELL.T_tray_camera)
     # MuJoCo cameras look along their -z with y up; the optical frame looks along +z with y down
     x_axis, y_axis = T_cam[:3, 0], -T_cam[:3, 1]
     cam_pos = T_cam[:3, 3]

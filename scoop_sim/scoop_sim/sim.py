@@ -26,9 +26,10 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_sim import bowl
 from scoop_sim.appearance import TerrainPainter
-from scoop_sim.cell import CELL, pose_to_matrix
 from scoop_sim.errors import InvalidSpecError
 from scoop_sim.impedance import ImpedanceController, Stiffness
 from scoop_sim.kinematics import solve_ik
@@ -87,7 +88,7 @@ class ScoopSim:
         self.data = mujoco.MjData(self.model)
         self._scratch = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
-        self.T_tray_base = pose_to_matrix(CELL.T_tray_base)
+        self.T_tray_base = matrix_from_pose(CELL.T_tray_base)
         self.controller = ImpedanceController(self.model, "scoop_tip", self.T_tray_base[:3, :3])
         self._site = self.model.site("scoop_tip").id
         self._scoop_body = self.model.body("scoop").id
@@ -318,7 +319,7 @@ class ScoopSim:
 
     def measure_pose(self) -> np.ndarray:
         """cell.T_tray_measure as a 4x4."""
-        return pose_to_matrix(CELL.T_tray_measure)
+        return matrix_from_pose(CELL.T_tray_measure)
 
     def _hold_at_measure(self) -> None:
         """Fast path: what the level bowl at the measuring pose holds; the rest spills there."""
@@ -359,7 +360,7 @@ class ScoopSim:
     @property
     def T_tray_camera(self) -> np.ndarray:
         """4x4 pose of the camera's optical frame (z forward, x right, y down) in the tray frame."""
-        return pose_to_matrix(CELL.T_tray_camera)
+        return matrix_from_pose(CELL.T_tray_camera)
 
     def _sync_render(self) -> mujoco.Renderer:
         if self._renderer is None:

@@ -160,7 +160,7 @@ class ComplianceControllerNode(Node):
             )
             return
         try:
-            T_base_tool = conv.pose_to_matrix(msg.pose)
+            T_base_tool = conv.matrix_from_pose_msg(msg.pose)
         except ValueError as e:
             self.get_logger().warning(f"rejected target_frame: {e}", throttle_duration_sec=1.0)
             return

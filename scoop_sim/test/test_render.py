@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scoop_description import CELL
 from scoop_planner.scoop_motion import execute_action
-from scoop_sim.cell import CELL
 
 
 def _project(sim, p_tray):

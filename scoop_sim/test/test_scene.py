@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from scoop_sim.cell import CELL, pose_to_matrix
+from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_sim.robot import fk_base_flange
 from scoop_sim.scene import build_model, camera_fovy
 from scoop_sim.sim import Q_READY
@@ -28,7 +29,7 @@ def test_every_scene_steps_without_mujoco_warnings(resolution):
 def test_mjcf_kinematics_match_the_dh_table_and_cell_tool_frame():
     m = build_model(181, 121)
     d = mujoco.MjData(m)
-    T_tray_base = pose_to_matrix(CELL.T_tray_base)
+    T_tray_base = matrix_from_pose(CELL.T_tray_base)
     for q in np.random.default_rng(0).uniform(-2.5, 2.5, (5, 6)):
         d.qpos[:6] = q
         mujoco.mj_kinematics(m, d)
@@ -39,7 +40,7 @@ def test_mjcf_kinematics_match_the_dh_table_and_cell_tool_frame():
         s = m.site("scoop_tip").id
         T_tip = np.eye(4)
         T_tip[:3, :3], T_tip[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
-        np.testing.assert_allclose(np.linalg.inv(T) @ T_tip, pose_to_matrix(CELL.T_flange_tip), atol=1e-6)
+        np.testing.assert_allclose(np.linalg.inv(T) @ T_tip, matrix_from_pose(CELL.T_flange_tip), atol=1e-6)
 
 
 def test_camera_matches_cell_intrinsics():

@@ -7,7 +7,8 @@ import math
 import numpy as np
 from scipy.optimize import minimize
 
-from scoop_sim.cell import CELL, pose_to_matrix
+from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_sim.robot import fk_base_flange
 from scoop_sim.workspace import (
     MAX_TIP_REACH,
@@ -17,7 +18,7 @@ from scoop_sim.workspace import (
     target_rejection,
 )
 
-T_FLANGE_TIP = pose_to_matrix(CELL.T_flange_tip)
+T_FLANGE_TIP = matrix_from_pose(CELL.T_flange_tip)
 SHOULDER_BASE = np.array([0.0, 0.0, SHOULDER_HEIGHT])
 
 
@@ -43,7 +44,7 @@ def _target(p) -> np.ndarray:
 
 
 def test_reachable_targets_high_above_the_tray_are_accepted():
-    T_tray_base = pose_to_matrix(CELL.T_tray_base)
+    T_tray_base = matrix_from_pose(CELL.T_tray_base)
     shoulder = shoulder_in_tray(T_tray_base)
     # the planner's swing out of the parked pose passes tray z 1.34-1.51 m
     for q in (np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]),):  # arm and tool straight up
@@ -54,7 +55,7 @@ def test_reachable_targets_high_above_the_tray_are_accepted():
 
 
 def test_unreachable_nan_and_under_the_floor_targets_are_rejected():
-    shoulder = shoulder_in_tray(pose_to_matrix(CELL.T_tray_base))
+    shoulder = shoulder_in_tray(matrix_from_pose(CELL.T_tray_base))
     far = shoulder + np.array([0.0, MAX_TIP_REACH + REACH_MARGIN + 0.01, 0.0])
     assert "out of reach" in target_rejection(_target(far), shoulder)
     assert "below the tray floor" in target_rejection(_target([0.0, 0.0, -0.05]), shoulder)

@@ -1,21 +1,31 @@
-"""Rigid-body transforms in numpy: homogeneous matrices, quaternions, interpolation.
+"""The one rigid-transforms module of the workspace: homogeneous matrices, pose vectors,
+quaternions, interpolation. Every package converts poses here (perception, simulator, planner,
+arm driver and their tests); the message conversions of each package wrap these functions.
 
 Conventions (REP 103): SI units; a pose vector is ``[x, y, z, roll, pitch, yaw]`` with
-fixed-axis XYZ angles (R = Rz(yaw) Ry(pitch) Rx(roll)); quaternions are ``[qx, qy, qz, qw]``
-(the ROS order) with ``qw >= 0``. A matrix named ``T_a_b`` maps coordinates in frame ``b``
-to frame ``a``. No ROS imports.
+fixed-axis XYZ angles (R = Rz(yaw) Ry(pitch) Rx(roll)), as cell.yaml writes poses; a pose7 is
+``[x, y, z, qx, qy, qz, qw]``; quaternions are ``[qx, qy, qz, qw]`` (the ROS order), returned
+with ``qw >= 0``. A matrix named ``T_a_b`` maps coordinates in frame ``b`` to frame ``a``.
+Pure numpy and scipy; no ROS imports.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from scoop_description.loader import DescriptionError
+
 __all__ = [
+    "TransformError",
     "interpolate_transform",
+    "invert_transform",
     "matrix_from_pose",
     "matrix_from_pose7",
     "pose7_from_matrix",
+    "pose_from_matrix",
     "quaternion_from_rotation",
     "rot_x",
     "rot_y",
@@ -26,6 +36,10 @@ __all__ = [
     "rotation_log",
     "transform",
 ]
+
+
+class TransformError(DescriptionError, ValueError):
+    """A pose, quaternion or matrix that is not one: wrong size, not finite, zero quaternion."""
 
 
 def rot_x(angle: float) -> np.ndarray:
@@ -44,30 +58,55 @@ def rot_z(angle: float) -> np.ndarray:
 
 
 def transform(R: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Homogeneous matrix (4, 4) from a rotation (3, 3) and a translation (3,)."""
+    """Homogeneous matrix (4, 4) from a rotation (3, 3) and a translation (3,) in m."""
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = p
     return T
 
 
-def matrix_from_pose(pose: np.ndarray | list[float]) -> np.ndarray:
-    """Homogeneous matrix (4, 4) from ``[x, y, z, roll, pitch, yaw]`` (m, rad, fixed-axis XYZ)."""
-    v = np.asarray(pose, dtype=float)
-    if v.shape != (6,):
-        raise ValueError(f"a pose vector has 6 elements [x, y, z, roll, pitch, yaw], got shape {v.shape}")
+def matrix_from_pose(pose: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Homogeneous matrix (4, 4) from ``[x, y, z, roll, pitch, yaw]`` (m, rad, fixed-axis XYZ).
+
+    Raises:
+        TransformError: not 6 finite numbers.
+    """
+    v = np.asarray(pose, dtype=float).reshape(-1)
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise TransformError(f"a pose is 6 finite numbers [x, y, z, roll, pitch, yaw]; got {v.tolist()}")
     return transform(Rotation.from_euler("xyz", v[3:]).as_matrix(), v[:3])
 
 
-def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) from quaternions (..., 4) ``[qx, qy, qz, qw]`` (normalised here)."""
+def pose_from_matrix(T: np.ndarray) -> np.ndarray:
+    """``[x, y, z, roll, pitch, yaw]`` (6,) (m, rad, fixed-axis XYZ) of a homogeneous matrix (4, 4)."""
+    T = np.asarray(T, dtype=float)
+    return np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_euler("xyz")])
+
+
+def rotation_from_quaternion(q: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) from quaternions (..., 4) ``[qx, qy, qz, qw]`` (normalised here).
+
+    Raises:
+        TransformError: not 4 numbers in the last axis, not finite, or of zero norm.
+    """
     q = np.asarray(q, dtype=float)
+    if q.ndim == 0 or q.shape[-1] != 4:
+        raise TransformError(f"a quaternion is 4 numbers (x, y, z, w); got shape {q.shape}")
+    norm = np.linalg.norm(q.reshape(-1, 4), axis=1)
+    if not np.all(np.isfinite(norm)) or np.any(norm < 1e-9):
+        raise TransformError(f"a quaternion must be finite and of non-zero norm; got {q.tolist()}")
     return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape((*q.shape[:-1], 3, 3))
 
 
 def quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Quaternions (..., 4) ``[qx, qy, qz, qw]`` with ``qw >= 0`` from rotation matrices (..., 3, 3)."""
+    """Quaternions (..., 4) ``[qx, qy, qz, qw]`` with ``qw >= 0`` from rotation matrices (..., 3, 3).
+
+    Raises:
+        TransformError: the last two axes are not 3 x 3.
+    """
     R = np.asarray(R, dtype=float)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise TransformError(f"a rotation matrix is 3x3; got shape {R.shape}")
     quats = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat(canonical=True)
     return quats.reshape((*R.shape[:-2], 4))
 
@@ -88,13 +127,22 @@ def matrix_from_pose7(pose7: np.ndarray) -> np.ndarray:
     return T
 
 
+def invert_transform(T: np.ndarray) -> np.ndarray:
+    """Inverse (4, 4) of a rigid transform (4, 4): T_b_a from T_a_b."""
+    T = np.asarray(T, dtype=np.float64)
+    inverse = np.eye(4)
+    inverse[:3, :3] = T[:3, :3].T
+    inverse[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return inverse
+
+
 def rotation_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) (axis times angle, angle in [0, pi]) of a rotation matrix (3, 3)."""
+    """Rotation vector (3,) (axis times angle, angle in [0, pi] rad) of a rotation matrix (3, 3)."""
     return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
 
 
 def rotation_exp(v: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a rotation vector (3,)."""
+    """Rotation matrix (3, 3) of a rotation vector (3,) (axis times angle, rad)."""
     return Rotation.from_rotvec(np.asarray(v, dtype=float)).as_matrix()
 
 
