@@ -8,12 +8,12 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>scoop_description</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
-  <test_depend>scoop_description</test_depend>
   <test_depend>scoop_sim</test_depend>
   <test_depend>scoop_planner</test_depend>
   <test_depend>scoop_bringup</test_depend>

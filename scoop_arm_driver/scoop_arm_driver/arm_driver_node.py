@@ -64,13 +64,14 @@ from scoop_arm_driver.retract import retract_schedule
 from scoop_arm_driver.stiffness import STIFFNESS_HARD, stiffness_parameters
 from scoop_arm_driver.stream_clock import FREE_PHASES, StreamClock
 from scoop_arm_driver.trajectory_stream import StreamSchedule
+from scoop_description import CELL
 from scoop_msgs.action import ExecuteScoop
 
 R = ExecuteScoop.Result
 _FLOATS = {  # name: (default, description, min, max)
     "stream_rate": (100.0, "target_frame publication rate, Hz", 1.0, 1000.0),
     "feedback_rate": (10.0, "action feedback rate, Hz", 0.1, 100.0),
-    "default_max_force": (80.0, "force limit when the goal gives 0, N", 1.0, 1000.0),
+    "default_max_force": (CELL.default_max_force, "force limit when the goal gives 0, N", 1.0, 1000.0),
     "default_max_tracking_error": (0.15, "tracking-error limit when the goal gives 0, m", 0.001, 1.0),
     "controller_timeout": (3.0, "wait for the controller's pose and parameter services, s", 0.1, 60.0),
     "state_timeout": (0.5, "largest age of current_pose while streaming, s", 0.01, 10.0),

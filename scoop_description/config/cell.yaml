@@ -1,4 +1,4 @@
-# The work cell's geometry: the one source of these numbers. The nodes get it as a ROS
+# The work cell's geometry and limits: the one source of these numbers. The nodes get it as a ROS
 # parameter file (applied to all nodes by the wildcard); the pure cores read the same file
 # through scoop_description.loader (load_cell), so no other file repeats a number of it.
 #
@@ -23,3 +23,6 @@
     scoop.width: 0.08                                # m, blade width
     # The measuring pose: scoop_tip in the tray frame, opening up, in the camera's view.
     cell.T_tray_measure: [0.25, -0.15, 0.40, 0.0, 0.0, 0.0]
+    # Force limit on the scoop (norm at scoop_tip) when an ExecuteScoop goal gives none (the arm
+    # driver's parameter); the mission pulls a jammed scoop out with twice this.
+    default_max_force: 80.0                          # N

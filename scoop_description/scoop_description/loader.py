@@ -82,6 +82,7 @@ class CellDescription:
         T_flange_tip: the tool frame scoop_tip on the flange tool0 (pose vector).
         scoop_width: blade width, m.
         T_tray_measure: the measuring pose of scoop_tip in the tray frame (pose vector).
+        default_max_force: N, force limit on a scoop whose ExecuteScoop goal gives none.
     """
 
     tray_size: tuple[float, float, float]
@@ -96,6 +97,7 @@ class CellDescription:
     T_flange_tip: Pose6
     scoop_width: float
     T_tray_measure: Pose6
+    default_max_force: float
 
     def intrinsics(self, width: int | None = None, height: int | None = None) -> np.ndarray:
         """3x3 camera matrix K for an image of width x height px (scaled from the cell's size)."""
@@ -147,6 +149,7 @@ def load_cell(path: Path | str | None = None) -> CellDescription:
         T_flange_tip=pose("cell.T_flange_tip"),
         scoop_width=number("scoop.width"),
         T_tray_measure=pose("cell.T_tray_measure"),
+        default_max_force=number("default_max_force"),
     )
 
 

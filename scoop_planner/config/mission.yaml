@@ -4,8 +4,8 @@ scoop_mission:
     default_policy: codega-ucb          # codega-ucb | greedy | vol-max
     default_gamma: 2.0                  # UCB: mean + gamma * std
     max_plan_tries: 100                 # planning requests per attempt, down the ranking (next best on failure)
-    max_screen_tries: 2000              # distinct scoop paths screened locally per attempt
-    screen_plans: true                  # skip, without a request, actions the arm cannot scoop from its joints
+    max_screen_tries: 2000              # distinct scoop paths in one ~/plan_first request per attempt
+    screen_plans: true                  # one ~/plan_first request (screen + plan in the trajectory node)
     grid.x_count: 15                    # 15 x 3 cm
     grid.x_step: 0.03
     grid.y_count: 12                    # 12 x 2 cm

@@ -10,8 +10,8 @@ One attempt:
    (codega-ucb sends the support set of this terrain's earlier scoops, greedy none);
    vol-max: ``height_map`` of the observation and the swept-volume intersection; random: the
    height map for which actions lie on known terrain, in a random order from the mission's generator;
-3. rank the grid; ``plan`` the best action, then the next best while planning fails (an optional
-   ``screen`` port rejects infeasible paths locally first; each distinct path is tried once);
+3. rank the grid; ``plan`` the best action, then the next best while planning fails (each distinct
+   path once; an optional ``plan_first`` port takes the whole ranked list in one request);
 4. ``execute`` the plan; ``measure`` the scooped volume;
 5. ``record`` the outcome (durably, and publish it) before the next decision.
 
@@ -131,6 +131,21 @@ class PlanResult:
 
 
 @dataclass(frozen=True)
+class FirstPlan:
+    """Answer of the planner for a ranked list of actions: the first that planned, if any.
+
+    Attributes:
+        index: of the planned action in the list; -1 = none planned.
+        plan: its plan (None when none planned).
+        failures: failure code names of the actions tried before it, in order.
+    """
+
+    index: int
+    plan: Any
+    failures: list[str]
+
+
+@dataclass(frozen=True)
 class ExecutionReport:
     """What the arm did.
 
@@ -193,7 +208,10 @@ class MissionPorts(Protocol):
 
     def measure(self) -> float: ...
 
-    # Optional: ``calibrate()`` brings the empty scoop to the measuring pose and records the
+    # Optional: ``plan_first(actions, surface_z, max_plans) -> FirstPlan`` plans the first
+    # feasible of the ranked distinct actions in one request (the graph's trajectory node screens
+    # and plans them; without it, ``plan`` is asked action by action);
+    # ``calibrate()`` brings the empty scoop to the measuring pose and records the
     # volume measurement's empty reference (called before the first scoop of a new mission);
     # ``recover()`` brings the scoop from wherever it is to the measuring pose (called before
     # the first scoop of a resumed mission).
@@ -281,11 +299,11 @@ class Mission:
             (attempt -> patch) of those that are support samples.
         feedback: called with (attempt, stage, last outcome, best volume) at each stage.
         should_cancel: polled between stages.
-        max_plan_tries: how many planning requests one attempt may make, down the ranked list
-            (actions that differ only in stiffness share one path and one request).
-        max_screen_tries: with a port ``screen(action, surface_z) -> failure code or ""`` (a quick
-            local feasibility check), how many distinct paths may be screened; screened-out actions
-            are skipped without a planning request.
+        max_plan_tries: how many full plans one attempt may make, down the ranked list
+            (actions that differ only in stiffness share one path and one plan).
+        max_screen_tries: with a ``plan_first`` port, how many distinct paths one request may
+            hold (the planner screens each quickly and skips the infeasible ones without a full plan).
+        batch_planning: use the ports' ``plan_first`` where they have it (else ``plan`` per path).
         swept_model: geometry of Vol-Max.
         calibrate: call ``ports.calibrate()`` before the first scoop of a new mission, and
             ``ports.recover()`` (where the ports have it) before the first scoop of a resumed one.
@@ -305,6 +323,7 @@ class Mission:
         should_cancel: Callable[[], bool] | None = None,
         max_plan_tries: int = 100,
         max_screen_tries: int = 1000,
+        batch_planning: bool = True,
         swept_model: SweptVolumeModel | None = None,
         clock: Callable[[], int] = time.time_ns,
         calibrate: bool = False,
@@ -329,6 +348,7 @@ class Mission:
         self.should_cancel = should_cancel or (lambda: False)
         self.max_plan_tries = int(max_plan_tries)
         self.max_screen_tries = int(max_screen_tries)
+        self.batch_planning = bool(batch_planning)
         self.swept_model = swept_model or SweptVolumeModel()
         self.clock = clock
         self.calibrate = calibrate
@@ -443,31 +463,31 @@ class Mission:
         t = time.perf_counter()
         plan, index, rank, failures = None, ranking.best(0), 0, []
         tries = min(self.max_plan_tries, ranking.order.size)
-        screen = getattr(self.ports, "screen", None)
+        candidates: list[tuple[int, int, Action, float]] = []  # (grid index, rank, action, surface z)
         seen: set[tuple[float, float, float, float]] = set()
-        planned = screened = 0
+        plan_first = getattr(self.ports, "plan_first", None) if self.batch_planning else None
         for rank in range(ranking.order.size):
-            if planned >= tries or screened >= self.max_screen_tries:
+            if len(candidates) >= (max(self.max_screen_tries, tries) if plan_first is not None else tries):
                 break
             index = ranking.best(rank)
             action = Action(*self.grid.action(index))
             key = (action.x, action.y, action.yaw, action.depth)  # the path does not depend on stiffness
-            if key in seen:
-                continue
-            seen.add(key)
-            z = float(surface[self.grid.patch_index[index]])
-            if screen is not None:
-                screened += 1
-                code = screen(action, z)
-                if code:
-                    failures.append(code)
-                    continue
-            planned += 1
-            answer = self.ports.plan(action, z)
-            if answer.ok:
-                plan = answer.plan
-                break
-            failures.append(answer.code or "failed")
+            if key not in seen:
+                seen.add(key)
+                candidates.append((index, rank, action, float(surface[self.grid.patch_index[index]])))
+        if plan_first is not None:  # one request: the planner screens and plans down the list
+            found = plan_first([c[2] for c in candidates], [c[3] for c in candidates], tries)
+            failures = list(found.failures)
+            if found.index >= 0:
+                plan = found.plan
+                index, rank, action, _z = candidates[found.index]
+        else:
+            for i, r, a, z in candidates:
+                answer = self.ports.plan(a, z)
+                if answer.ok:
+                    plan, index, rank, action = answer.plan, i, r, a
+                    break
+                failures.append(answer.code or "failed")
         timings["plan"] = time.perf_counter() - t
         if plan is None:  # report the best-ranked action
             index, rank = ranking.best(0), 0
@@ -476,7 +496,7 @@ class Mission:
             counts = {c: failures.count(c) for c in sorted(set(failures))}
             outcome.error_code = OutcomeCode.PLANNING_FAILED
             outcome.error_msg = (
-                f"none of the {len(seen)} best-ranked distinct scoop paths could be planned ({counts})"
+                f"none of the {len(failures)} best-ranked distinct scoop paths could be planned ({counts})"
             )
             return self._finish(outcome, None) or self._result(MissionCode.PLANNING_FAILED, outcome.error_msg)
         if self.should_cancel():

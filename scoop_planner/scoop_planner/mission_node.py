@@ -115,14 +115,20 @@ class MissionNode(Node):
         p(
             "max_screen_tries",
             2000,
-            _describe("how many distinct scoop paths one attempt may screen locally", 0, 11520, integer=True),
+            _describe(
+                "how many distinct scoop paths one ~/plan_first request may hold (the trajectory node "
+                "screens each and plans the feasible ones, best first)",
+                0,
+                11520,
+                integer=True,
+            ),
         )
         p(
             "screen_plans",
             True,
             _describe(
-                "screen ranked actions with the planner core in this node (from /joint_states) "
-                "and send only feasible ones to the trajectory node"
+                "plan with one ~/plan_first request per attempt (the trajectory node screens the ranked "
+                "paths and plans the first feasible); false: one ~/plan request per path"
             ),
         )
         g = _DEFAULT_GRID
@@ -139,7 +145,19 @@ class MissionNode(Node):
         p("models.codega_ucb", "", _describe("scorer model of codega-ucb; empty = the scorer's default"))
         p("models.greedy", "", _describe("scorer model of greedy (the non-adaptive mean); empty = default"))
         c = _DEFAULT_PORTS
-        for key in ("capture", "patches", "score", "plan", "execute", "measure"):
+        for key in (
+            "capture",
+            "patches",
+            "score",
+            "plan",
+            "plan_first",
+            "plan_to_measure",
+            "execute",
+            "measure",
+        ):
+            if key == "plan_to_measure":  # its answer is one plan: the plan timeout
+                p(f"services.{key}", getattr(c, key), _describe(f"name of the {key} service"))
+                continue
             p(f"services.{key}", getattr(c, key), _describe(f"name of the {key} service/action"))
             p(f"timeouts.{key}", getattr(c, f"{key}_timeout"), _describe(f"timeout of {key}, s", 0.1, 3600.0))
         p("services.calibrate", c.calibrate, _describe("name of the empty-scoop calibration service"))
@@ -218,18 +236,26 @@ class MissionNode(Node):
         return PortConfig(
             **{
                 k: str(v(f"services.{k}"))
-                for k in ("capture", "patches", "score", "plan", "execute", "measure")
+                for k in (
+                    "capture",
+                    "patches",
+                    "score",
+                    "plan",
+                    "plan_first",
+                    "plan_to_measure",
+                    "execute",
+                    "measure",
+                )
             },
             **{
                 f"{k}_timeout": float(v(f"timeouts.{k}"))
-                for k in ("capture", "patches", "score", "plan", "execute", "measure")
+                for k in ("capture", "patches", "score", "plan", "plan_first", "execute", "measure")
             },
             calibrate=str(v("services.calibrate")),
             joint_states=str(v("joint_states_topic")),
             wait_for_server=float(v("timeouts.wait_for_server")),
             max_force=float(v("execute.max_force")),
             max_tracking_error=float(v("execute.max_tracking_error")),
-            screen=bool(v("screen_plans")),
         )
 
     # -- action -----------------------------------------------------------------------------------
@@ -355,6 +381,7 @@ class MissionNode(Node):
             should_cancel=lambda: goal_handle.is_cancel_requested or self.ports.stop.is_set(),
             max_plan_tries=int(self.get_parameter("max_plan_tries").value),
             max_screen_tries=int(self.get_parameter("max_screen_tries").value),
+            batch_planning=bool(self.get_parameter("screen_plans").value),
             calibrate=bool(self.get_parameter("calibrate_on_start").value),
         )
         log.info(

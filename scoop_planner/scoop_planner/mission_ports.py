@@ -23,6 +23,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from unique_identifier_msgs.msg import UUID
 
+from scoop_description import CELL
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopAction, ScoopTrajectory
 from scoop_msgs.srv import (
@@ -30,7 +31,9 @@ from scoop_msgs.srv import (
     CaptureObservation,
     ExtractPatches,
     MeasureVolume,
+    PlanFirstFeasible,
     PlanScoopTrajectory,
+    PlanToMeasure,
     ScoreActions,
 )
 from scoop_perception import tray_geometry
@@ -44,13 +47,12 @@ from scoop_planner.conversions import (
     float64_array,
     joints_from_joint_state,
     patches_from_response,
-    trajectory_to_msg,
 )
 from scoop_planner.errors import PlannerError
-from scoop_planner.measure_move import plan_to_measure
 from scoop_planner.mission import (
     Action,
     ExecutionReport,
+    FirstPlan,
     MissionCode,
     Patches,
     PlanResult,
@@ -59,7 +61,7 @@ from scoop_planner.mission import (
     SupportSet,
 )
 from scoop_planner.scoop_path import PHASE_NAMES
-from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES, ScoopTrajectoryPlanner, TrajectoryError
+from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 BUSY_BACKOFF = (0.2, 3.0)  # s, first and longest wait before asking a busy server again
@@ -74,6 +76,8 @@ class PortConfig:
     patches: str = "/scoop_patches/extract_patches"
     score: str = "/scoop_scorer/score_actions"
     plan: str = "/scoop_trajectory/plan"
+    plan_first: str = "/scoop_trajectory/plan_first"
+    plan_to_measure: str = "/scoop_trajectory/plan_to_measure"
     execute: str = "/scoop_arm_driver/execute_scoop"
     measure: str = "/scoop_volume/measure"
     calibrate: str = "/scoop_volume/calibrate_empty"
@@ -82,13 +86,13 @@ class PortConfig:
     patches_timeout: float = 30.0
     score_timeout: float = 60.0
     plan_timeout: float = 15.0
+    plan_first_timeout: float = 60.0  # a ranked list: up to max_screen_tries screens and max_plan_tries plans
     execute_timeout: float = 180.0
     measure_timeout: float = 30.0
     wait_for_server: float = 5.0
     model: str = ""  # ScoreActions model; empty = the scorer's default
     max_force: float = 0.0  # N, ExecuteScoop limit; 0 = the driver's default
     max_tracking_error: float = 0.0  # m; 0 = the driver's default
-    screen: bool = True  # screen actions with the local planner core before planning requests
 
 
 SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~4 s) is gone
@@ -206,17 +210,29 @@ class RosPorts:
         self._patches = node.create_client(ExtractPatches, config.patches, callback_group=group)
         self._score = node.create_client(ScoreActions, config.score, callback_group=group)
         self._plan = node.create_client(PlanScoopTrajectory, config.plan, callback_group=group)
+        self._plan_first = node.create_client(PlanFirstFeasible, config.plan_first, callback_group=group)
+        self._plan_to_measure = node.create_client(
+            PlanToMeasure, config.plan_to_measure, callback_group=group
+        )
         self._measure = node.create_client(MeasureVolume, config.measure, callback_group=group)
         self._execute = ActionClient(node, ExecuteScoop, config.execute, callback_group=group)
         self._calibrate = node.create_client(CalibrateEmpty, config.calibrate, callback_group=group)
         self._joints: JointState | None = None
         node.create_subscription(JointState, config.joint_states, self._on_joints, 10, callback_group=group)
         self.model = config.model  # the scorer's model for the running mission (set per policy)
-        self._screen_planner = None
 
     def destroy(self) -> None:
         self._execute.destroy()
-        for c in (self._capture, self._patches, self._score, self._plan, self._measure, self._calibrate):
+        for c in (
+            self._capture,
+            self._patches,
+            self._score,
+            self._plan,
+            self._plan_first,
+            self._plan_to_measure,
+        ):
+            self.node.destroy_client(c)
+        for c in (self._measure, self._calibrate):
             self.node.destroy_client(c)
 
     def _on_joints(self, msg: JointState) -> None:
@@ -420,34 +436,26 @@ class RosPorts:
             False, code=CODE_NAMES.get(res.error_code, str(res.error_code)), message=res.error_msg
         )
 
-    def screen(self, action: Action, surface_z: float) -> str:
-        """Quick local feasibility check of an action from the arm's current joints.
-
-        Runs the trajectory planner's core in this process (default planner settings and the
-        cell geometry, as the trajectory node has them), so the long walk down a ranking past
-        actions the arm cannot scoop on its IK branch costs no service round trips. Returns
-        the failure code name, or "" when the action may be planned (or cannot be screened:
-        no joint state yet); the trajectory node's answer decides.
-        """
-
-        if not self.config.screen or self._joints is None:
-            return ""
-        q = joints_from_joint_state(list(self._joints.name), list(self._joints.position), JOINT_NAMES)
-        if q is None:
-            return ""
-        if self._screen_planner is None:
-            self._screen_planner = ScoopTrajectoryPlanner()
-        args = (action.x, action.y, action.yaw, action.depth, surface_z, q)
-        try:
-            quick = self._screen_planner.screen(*args)  # a few ms: key poses on the arm's branch
-            if quick is not None:
-                return CODE_NAMES.get(quick.code, str(quick.code))
-            self._screen_planner.plan(*args)  # ~0.1 s: the whole plan, as the trajectory node runs it
-        except TrajectoryError as err:
-            return CODE_NAMES.get(err.code, str(err.code))
-        except Exception:
-            return ""
-        return ""
+    def plan_first(self, actions: list[Action], surface_z: list[float], max_plans: int) -> FirstPlan:
+        """The first feasible of the ranked ``actions``, screened and planned by the trajectory node."""
+        req = PlanFirstFeasible.Request()
+        req.actions = [action_to_msg(a) for a in actions]
+        req.surface_z = float64_array(np.asarray(surface_z, dtype=np.float64))
+        req.max_plans = int(max_plans)
+        res = self._call(
+            self._plan_first, req, self.config.plan_first_timeout, MissionCode.PLANNING_FAILED, "planning",
+            stateless=True,
+        )  # fmt: skip
+        failures = [CODE_NAMES.get(int(c), str(int(c))) for c in res.failure_codes]
+        if res.error_code == PlanFirstFeasible.Response.SUCCESS:
+            if not 0 <= res.index < len(actions):
+                raise StageError(
+                    MissionCode.PLANNING_FAILED, f"planning: index {res.index} for {len(actions)} actions"
+                )
+            return FirstPlan(int(res.index), res.trajectory, failures)
+        if res.error_code == PlanFirstFeasible.Response.NONE_FEASIBLE:
+            return FirstPlan(-1, None, failures)
+        raise StageError(MissionCode.PLANNING_FAILED, f"planning failed ({res.error_code}): {res.error_msg}")
 
     def execute(self, plan: Any, action: Action) -> ExecutionReport:
         """Execute the scoop; after an abort (arm retracted in place) bring the scoop to the measuring pose."""
@@ -581,13 +589,19 @@ class RosPorts:
             raise StageError(
                 MissionCode.EXECUTION_FAILED, f"{self.config.joint_states} lacks the UR5e joints"
             )
-        try:
-            plan = trajectory_to_msg(plan_to_measure(q))
-        except PlannerError as err:
-            raise StageError(MissionCode.PLANNING_FAILED, f"move to the measuring pose: {err}") from err
+        req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
+        res = self._call(
+            self._plan_to_measure, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED,
+            "move to the measuring pose", stateless=True,
+        )  # fmt: skip
+        if res.error_code != PlanToMeasure.Response.SUCCESS:
+            raise StageError(
+                MissionCode.PLANNING_FAILED, f"move to the measuring pose ({res.error_code}): {res.error_msg}"
+            )
+        plan = res.trajectory
         # a scoop jammed in the soil after an abort is pulled out against the soil: twice the
         # scoop's force limit (the driver's default when the goal gives 0)
-        force = 2.0 * (self.config.max_force if self.config.max_force > 0 else 80.0)
+        force = 2.0 * (self.config.max_force if self.config.max_force > 0 else CELL.default_max_force)
         report = self._run_trajectory(plan, ScoopAction.STIFFNESS_HARD, max_force=force)
         if not report.ok:
             raise StageError(MissionCode.EXECUTION_FAILED, f"move to the measuring pose: {report.message}")

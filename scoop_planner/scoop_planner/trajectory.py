@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +61,7 @@ __all__ = [
     "JOINT_LIMIT",
     "SUCCESS",
     "UNREACHABLE",
+    "FirstFeasible",
     "PlannedTrajectory",
     "PlannerConfig",
     "ScoopTrajectoryPlanner",
@@ -185,6 +187,23 @@ class PlannedTrajectory:
     @property
     def duration(self) -> float:
         return float(self.time_from_start[-1])
+
+
+@dataclass(frozen=True)
+class FirstFeasible:
+    """What :meth:`ScoopTrajectoryPlanner.plan_first` found.
+
+    Attributes:
+        index: of the planned action in the ranked list; -1 = none planned.
+        trajectory: its plan (None when none planned).
+        failures: codes (SUCCESS..DISCONTINUOUS) of the actions tried before it, in order.
+        planned: full plans made (the last one succeeded when ``index >= 0``).
+    """
+
+    index: int
+    trajectory: PlannedTrajectory | None
+    failures: list[int]
+    planned: int
 
 
 @dataclass
@@ -631,6 +650,36 @@ class ScoopTrajectoryPlanner:
             return self._sample(pieces)
         assert best_err is not None
         raise best_err
+
+    def plan_first(
+        self,
+        actions: Sequence[tuple[float, float, float, float, float]],
+        start_joints: np.ndarray,
+        max_plans: int = 0,
+    ) -> FirstFeasible:
+        """Plan the first feasible of ranked actions ``(x, y, yaw, depth, surface_z)`` from ``start_joints``.
+
+        Each action is screened (:meth:`screen`, a few ms) and, if it passes, planned in full
+        (:meth:`plan`, ~0.1 s), best first, until one plans or ``max_plans`` (> 0) full plans
+        have failed. One call does what a client would otherwise ask action by action.
+        """
+        failures: list[int] = []
+        planned = 0
+        for i, (x, y, yaw, depth, surface_z) in enumerate(actions):
+            if max_plans > 0 and planned >= max_plans:
+                break
+            quick = self.screen(x, y, yaw, depth, surface_z, start_joints)
+            if quick is not None:
+                failures.append(int(quick.code))
+                continue
+            planned += 1
+            try:
+                return FirstFeasible(
+                    i, self.plan(x, y, yaw, depth, surface_z, start_joints), failures, planned
+                )
+            except TrajectoryError as exc:
+                failures.append(int(exc.code))
+        return FirstFeasible(-1, None, failures, planned)
 
     def _sample(self, pieces: list[tuple[object, int]]) -> PlannedTrajectory:
         """Concatenate the timed pieces and sample them every ``sample_period``."""

@@ -1,8 +1,15 @@
-"""``trajectory_node``: node ``/scoop_trajectory``, service ``~/plan`` (scoop_msgs/srv/PlanScoopTrajectory).
+"""``trajectory_node``: node ``/scoop_trajectory``, the graph's one planner.
 
-Plans the paper's scoop for an action on the UR5e (:mod:`scoop_planner.trajectory`) and
-answers the timed trajectory of scoop_tip in base_link with its joint path. The start joints
-are the request's, or the latest ``/joint_states`` when the request leaves them empty.
+Services:
+- ``~/plan`` (scoop_msgs/srv/PlanScoopTrajectory): the paper's scoop for one action on the
+  UR5e (:mod:`scoop_planner.trajectory`): the timed trajectory of scoop_tip in base_link with
+  its joint path;
+- ``~/plan_first`` (PlanFirstFeasible): the first feasible of a ranked list of actions, each
+  screened quickly and then planned in full (the mission's planning step, one round trip);
+- ``~/plan_to_measure`` (PlanToMeasure): the slow free move to the measuring pose from wherever
+  the arm is (after an abort, a restart, at calibration).
+The start joints are the request's, or the latest ``/joint_states`` when the request leaves
+them empty. All three use the node's one planner configuration.
 
 Parameters (cell geometry as in scoop_description/config/cell.yaml; limits validated on set):
 ``cell.T_tray_base``, ``cell.T_flange_tip``, ``cell.T_tray_measure``, ``tray.size``,
@@ -27,12 +34,14 @@ from sensor_msgs.msg import JointState
 
 from scoop_model.cli_args import non_finite_parameter
 from scoop_msgs.msg import ScoopAction
-from scoop_msgs.srv import PlanScoopTrajectory
+from scoop_msgs.srv import PlanFirstFeasible, PlanScoopTrajectory, PlanToMeasure
 from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE, CellGeometry
 from scoop_planner.conversions import joints_from_joint_state, trajectory_to_msg
 from scoop_planner.errors import PlannerError
+from scoop_planner.measure_move import plan_to_measure
 from scoop_planner.path_timing import JointLimits
 from scoop_planner.trajectory import (
+    CODE_NAMES,
     INVALID_REQUEST,
     SUCCESS,
     PlannerConfig,
@@ -42,6 +51,11 @@ from scoop_planner.trajectory import (
 from scoop_planner.ur5e_kinematics import JOINT_NAMES
 
 _DEFAULTS = PlannerConfig()
+_STIFFNESS = (ScoopAction.STIFFNESS_SOFT, ScoopAction.STIFFNESS_HARD)
+_STIFFNESS_MSG = (
+    f"stiffness must be STIFFNESS_SOFT ({ScoopAction.STIFFNESS_SOFT}) or "
+    f"STIFFNESS_HARD ({ScoopAction.STIFFNESS_HARD}), got {{}}"
+)
 _SCALARS = {  # name: (default, description, min, max)
     "scoop_speed": (_DEFAULTS.scoop_speed, "cutting-edge speed in and near the terrain, m/s", 0.001, 1.0),
     "scoop_angular_speed": (
@@ -135,7 +149,19 @@ class TrajectoryNode(Node):
         self.create_service(
             PlanScoopTrajectory, "~/plan", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
         )
-        self.get_logger().info("planning scoop trajectories on ~/plan")
+        self.create_service(
+            PlanFirstFeasible,
+            "~/plan_first",
+            self._on_plan_first,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.create_service(
+            PlanToMeasure,
+            "~/plan_to_measure",
+            self._on_plan_to_measure,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.get_logger().info("planning scoop trajectories on ~/plan, ~/plan_first and ~/plan_to_measure")
 
     # ------------------------------------------------------------------ parameters
     def _config_from(self, overrides: dict) -> PlannerConfig:
@@ -189,32 +215,34 @@ class TrajectoryNode(Node):
                 self._latest_joints = q
                 self._lock.notify_all()
 
-    def _on_plan(self, request: PlanScoopTrajectory.Request, response: PlanScoopTrajectory.Response):
-        a = request.action
-        wait_s = (
-            float(self.get_parameter("joint_states_timeout").value) if len(request.start_joints) == 0 else 0.0
-        )
+    def _start(self, start_joints) -> tuple[ScoopTrajectoryPlanner, np.ndarray | None, str]:
+        """The planner and the start joints: the request's, or the latest /joint_states (waited
+        for up to joint_states_timeout just after start-up); (planner, None, why) if there are none."""
+        wait_s = float(self.get_parameter("joint_states_timeout").value) if len(start_joints) == 0 else 0.0
         with self._lock:
             self._lock.wait_for(lambda: self._latest_joints is not None, timeout=wait_s)
             planner, latest = self._planner, self._latest_joints
+        if len(start_joints):
+            return planner, np.asarray(start_joints, dtype=float), ""
+        if latest is None:
+            return (
+                planner,
+                None,
+                "start_joints is empty and no /joint_states with the joints "
+                f"{list(JOINT_NAMES)} has been received (waited {wait_s:.1f} s)",
+            )
+        return planner, latest, ""
+
+    def _on_plan(self, request: PlanScoopTrajectory.Request, response: PlanScoopTrajectory.Response):
+        a = request.action
         if a.stiffness not in (ScoopAction.STIFFNESS_SOFT, ScoopAction.STIFFNESS_HARD):
             response.error_code = INVALID_REQUEST
-            response.error_msg = (
-                f"stiffness must be STIFFNESS_SOFT ({ScoopAction.STIFFNESS_SOFT}) or "
-                f"STIFFNESS_HARD ({ScoopAction.STIFFNESS_HARD}), got {a.stiffness}"
-            )
+            response.error_msg = _STIFFNESS_MSG.format(a.stiffness)
             return response
-        if len(request.start_joints) == 0:
-            if latest is None:
-                response.error_code = INVALID_REQUEST
-                response.error_msg = (
-                    "start_joints is empty and no /joint_states with the joints "
-                    f"{list(JOINT_NAMES)} has been received (waited {wait_s:.1f} s)"
-                )
-                return response
-            start = latest
-        else:
-            start = np.asarray(request.start_joints, dtype=float)
+        planner, start, why = self._start(request.start_joints)
+        if start is None:
+            response.error_code, response.error_msg = INVALID_REQUEST, why
+            return response
         try:
             traj = planner.plan(a.x, a.y, a.yaw, a.depth, request.surface_z, start)
         except TrajectoryError as exc:
@@ -231,6 +259,67 @@ class TrajectoryNode(Node):
         response.trajectory.header.stamp = self.get_clock().now().to_msg()
         response.error_code = SUCCESS
         response.error_msg = ""
+        return response
+
+    def _on_plan_first(self, request: PlanFirstFeasible.Request, response: PlanFirstFeasible.Response):
+        n = len(request.actions)
+        bad = [i for i, a in enumerate(request.actions) if a.stiffness not in _STIFFNESS]
+        if len(request.surface_z) != n or bad:
+            response.error_code = PlanFirstFeasible.Response.INVALID_REQUEST
+            response.error_msg = (
+                f"{n} actions but {len(request.surface_z)} surface_z values"
+                if len(request.surface_z) != n
+                else f"action {bad[0]}: " + _STIFFNESS_MSG.format(request.actions[bad[0]].stiffness)
+            )
+            return response
+        planner, start, why = self._start(request.start_joints)
+        if start is None:
+            response.error_code, response.error_msg = PlanFirstFeasible.Response.INVALID_REQUEST, why
+            return response
+        ranked = [
+            (a.x, a.y, a.yaw, a.depth, z) for a, z in zip(request.actions, request.surface_z, strict=True)
+        ]
+        try:
+            found = planner.plan_first(ranked, start, int(request.max_plans))
+        except Exception as exc:  # a planner bug must not take the node down
+            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            response.error_code = PlanFirstFeasible.Response.INVALID_REQUEST
+            response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
+            return response
+        response.failure_codes = found.failures
+        response.planned = found.planned
+        if found.trajectory is None:
+            counts = {CODE_NAMES.get(c, str(c)): found.failures.count(c) for c in sorted(set(found.failures))}
+            response.error_code = PlanFirstFeasible.Response.NONE_FEASIBLE
+            response.error_msg = f"none of {len(found.failures)} actions tried could be planned ({counts})"
+            return response
+        response.index = found.index
+        response.trajectory = trajectory_to_msg(found.trajectory)
+        response.trajectory.header.stamp = self.get_clock().now().to_msg()
+        response.error_code = PlanFirstFeasible.Response.SUCCESS
+        return response
+
+    def _on_plan_to_measure(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response):
+        planner, start, why = self._start(request.start_joints)
+        if start is None or start.shape != (6,) or not np.all(np.isfinite(start)):
+            response.error_code = PlanToMeasure.Response.INVALID_REQUEST
+            response.error_msg = (
+                why or f"start_joints {start.tolist()}: expected 6 finite joint positions (rad)"
+            )
+            return response
+        try:
+            traj = plan_to_measure(start, planner)
+        except PlannerError as exc:
+            response.error_code, response.error_msg = PlanToMeasure.Response.BLOCKED, str(exc)
+            return response
+        except Exception as exc:  # a planner bug must not take the node down
+            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            response.error_code = PlanToMeasure.Response.BLOCKED
+            response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
+            return response
+        response.trajectory = trajectory_to_msg(traj)
+        response.trajectory.header.stamp = self.get_clock().now().to_msg()
+        response.error_code = PlanToMeasure.Response.SUCCESS
         return response
 
 

@@ -184,24 +184,60 @@ def test_no_plannable_action_ends_the_mission_without_using_the_budget():
     assert "UNREACHABLE" in result.message
 
 
-def test_screened_out_actions_cost_no_planning_request_and_stiffness_twins_share_one():
-    class Screening(FakeWorld):
-        def __init__(self, **kw):
-            super().__init__(**kw)
-            self.screened: list[tuple] = []
+class Batched(FakeWorld):
+    """A planner port taking the ranked list in one request: the first ``screened_out`` distinct
+    paths fail its quick screen (no full plan), then full plans as FakeWorld.plan answers them."""
 
-        def screen(self, action, surface_z):
-            self.events.append("screen")
-            self.screened.append((action.x, action.y, action.yaw, action.depth))
-            return "DISCONTINUOUS" if len(self.screened) <= 3 else ""
+    def __init__(self, screened_out: int = 3, **kw):
+        super().__init__(**kw)
+        self.screened_out = screened_out
+        self.requests: list[list[tuple]] = []
 
-    world = Screening(good=set(), lure=5)
+    def plan_first(self, actions, surface_z, max_plans):
+        from scoop_planner.mission import FirstPlan
+
+        self.events.append("plan_first")
+        self.requests.append([(a.x, a.y, a.yaw, a.depth) for a in actions])
+        assert len(surface_z) == len(actions)
+        failures, planned = [], 0
+        for i, action in enumerate(actions):
+            if planned >= max_plans:
+                break
+            if i < self.screened_out:
+                failures.append("DISCONTINUOUS")
+                continue
+            planned += 1
+            answer = self.plan(action, surface_z[i])
+            if answer.ok:
+                return FirstPlan(i, answer.plan, failures)
+            failures.append(answer.code)
+        return FirstPlan(-1, None, failures)
+
+
+def test_one_planning_request_holds_the_ranked_distinct_paths_and_stiffness_twins_share_one():
+    world = Batched(good=set(), lure=5)
     world.plan_fail = {"all"}
     result, _ = run(world, budget=1, max_plan_tries=4)
     assert result.code == MissionCode.PLANNING_FAILED
-    assert world.events.count("plan") == 4 and world.events.count("screen") == 7
-    assert len(set(world.screened)) == len(world.screened)  # each distinct path once
+    assert world.events.count("plan_first") == 1 and world.events.count("plan") == 4  # 4 full plans
+    paths = world.requests[0]
+    assert len(set(paths)) == len(paths) == len(GRID) // 2  # each path once: soft and hard share it
     assert "DISCONTINUOUS" in result.message and "UNREACHABLE" in result.message
+    assert "none of the 7 best-ranked" in result.message  # 3 screened out + 4 planned
+
+
+def test_the_batched_planner_s_choice_is_the_action_executed():
+    world = Batched(screened_out=2, good=set(), lure=5)
+    _result, recorded = run(world, budget=1)
+    assert world.events.count("plan_first") == 1
+    first = recorded[0][0]
+    chosen = world.requests[0][2]  # the first path past the two screened out
+    assert (first.action.x, first.action.y, first.action.yaw, first.action.depth) == chosen
+    assert world.last_action is not None and (world.last_action.x, world.last_action.y) == chosen[:2]
+    # without batching the same world is asked path by path
+    world = Batched(screened_out=2, good=set(), lure=5)
+    run(world, budget=1, batch_planning=False)
+    assert world.events.count("plan_first") == 0 and world.events.count("plan") == 1
 
 
 def test_aborted_scoop_is_a_support_sample_and_the_mission_goes_on():

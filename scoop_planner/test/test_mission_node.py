@@ -21,9 +21,12 @@ from scoop_msgs.srv import (
     CaptureObservation,
     ExtractPatches,
     MeasureVolume,
+    PlanFirstFeasible,
     PlanScoopTrajectory,
     ScoreActions,
 )
+from scoop_perception.conversions import observation_to_msg
+from scoop_perception.observation import Observation
 from scoop_planner.mission_record import read_record
 
 pytestmark = pytest.mark.graph
@@ -47,6 +50,9 @@ class FakeGraph:
         )
         node.create_service(ScoreActions, "/scoop_scorer/score_actions", self.score, callback_group=group)
         node.create_service(PlanScoopTrajectory, "/scoop_trajectory/plan", self.plan, callback_group=group)
+        node.create_service(
+            PlanFirstFeasible, "/scoop_trajectory/plan_first", self.plan_first, callback_group=group
+        )
         node.create_service(MeasureVolume, "/scoop_volume/measure", self.measure, callback_group=group)
         self.server = ActionServer(
             node,
@@ -59,7 +65,17 @@ class FakeGraph:
 
     def capture(self, req, res):
         self.n_obs += 1
-        res.observation.id = f"obs-{self.n_obs}"
+        K = np.array([[4.0, 0.0, 1.5], [0.0, 4.0, 1.5], [0.0, 0.0, 1.0]])
+        blank = Observation(
+            f"obs-{self.n_obs}",
+            0.0,
+            "camera",
+            np.zeros((4, 4, 3), np.uint8),
+            np.ones((4, 4), np.float32),
+            K,
+            np.eye(4),
+        )
+        res.observation = observation_to_msg(blank)
         return res
 
     def patches(self, req, res):
@@ -80,6 +96,11 @@ class FakeGraph:
         return res
 
     def plan(self, req, res):
+        res.trajectory.time_from_start = [0.0, 1.0]
+        return res
+
+    def plan_first(self, req, res):
+        res.index, res.planned = 0, 1
         res.trajectory.time_from_start = [0.0, 1.0]
         return res
 
