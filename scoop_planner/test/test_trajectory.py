@@ -78,6 +78,20 @@ def test_the_quick_screen_never_rejects_a_plannable_action() -> None:
     assert verdict is not None and verdict.code in (tj.COLLISION, tj.DISCONTINUOUS)
 
 
+def test_plan_first_skips_what_cannot_be_scooped_and_plans_the_first_that_can() -> None:
+    far = (0.44, 0.29, 0.0, 0.05, 0.10)  # the tray's corner, out of the arm's reach
+    ranked = [far, ACTIONS[1], ACTIONS[0], ACTIONS[2]]  # ACTIONS[1] fails on HOME's branch
+    found = PLANNER.plan_first(ranked, HOME)
+    assert found.index == 2 and found.trajectory is not None
+    assert len(found.failures) == 2 and all(c != tj.SUCCESS for c in found.failures)
+    direct = PLANNER.plan(*ACTIONS[0], HOME)
+    assert np.allclose(found.trajectory.joint_positions, direct.joint_positions)  # the same plan as ~/plan
+    # max_plans bounds the full plans, not the quick screens
+    limited = PLANNER.plan_first([ACTIONS[1], ACTIONS[1], ACTIONS[0]], HOME, max_plans=1)
+    assert limited.planned <= 1
+    assert PLANNER.plan_first([], HOME).index == -1
+
+
 def test_error_codes_match_the_service() -> None:
     srv = pytest.importorskip("scoop_msgs.srv")
     r = srv.PlanScoopTrajectory.Response
