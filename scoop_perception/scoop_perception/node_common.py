@@ -12,9 +12,9 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
+from scoop_description.transforms import matrix_from_pose
 from scoop_node import Param
 from scoop_perception import cell
-from scoop_perception.poses import pose_to_matrix
 
 
 def _positive(values: list[float]) -> str:
@@ -51,7 +51,7 @@ CELL_PARAMETERS = (  # cell.yaml's names and defaults, as every perception node 
 
 def pose_parameter(node: Node, name: str) -> np.ndarray:
     """(4, 4) transform of a [x, y, z, roll, pitch, yaw] parameter."""
-    return pose_to_matrix(node.get_parameter(name).value)
+    return matrix_from_pose(node.get_parameter(name).value)
 
 
 def wait_future(future, timeout_s: float) -> Any | None:

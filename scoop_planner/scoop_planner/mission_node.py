@@ -48,7 +48,7 @@ _DEFAULT_PORTS = PortConfig()
 _DEFAULT_GRID = GridSpec()
 
 
-_SERVICES = ("capture", "patches", "score", "plan", "execute", "measure")
+_SERVICES = ("capture", "patches", "score", "plan", "plan_first", "execute", "measure")
 
 
 def _policy(name: str) -> str:
@@ -94,15 +94,16 @@ PARAMETERS = (
         "max_screen_tries",
         "int",
         2000,
-        "how many distinct scoop paths one attempt may screen locally",
+        "how many distinct scoop paths one ~/plan_first request may hold (the trajectory node screens "
+        "each and plans the feasible ones, best first)",
         range=(0, 11520),
     ),
     Param(
         "screen_plans",
         "bool",
         True,
-        "screen ranked actions with the planner core in this node (from /joint_states) "
-        "and send only feasible ones to the trajectory node",
+        "plan with one ~/plan_first request per attempt (the trajectory node screens the ranked paths "
+        "and plans the first feasible); false: one ~/plan request per path",
     ),
     Param("grid.x_count", "int", _DEFAULT_GRID.x_count, "grid x positions", range=(1, 200)),
     Param("grid.x_step", "float", _DEFAULT_GRID.x_step, "grid x spacing, m", range=(0.001, 0.5)),
@@ -133,6 +134,12 @@ PARAMETERS = (
                 range=(0.1, 3600.0),
             ),
         )
+    ),
+    Param(
+        "services.plan_to_measure",
+        "str",
+        _DEFAULT_PORTS.plan_to_measure,
+        "name of the service planning the move to the measuring pose (timeout: timeouts.plan)",
     ),
     Param(
         "services.calibrate",
@@ -254,18 +261,26 @@ class MissionNode(Node):
         return PortConfig(
             **{
                 k: str(v(f"services.{k}"))
-                for k in ("capture", "patches", "score", "plan", "execute", "measure")
+                for k in (
+                    "capture",
+                    "patches",
+                    "score",
+                    "plan",
+                    "plan_first",
+                    "plan_to_measure",
+                    "execute",
+                    "measure",
+                )
             },
             **{
                 f"{k}_timeout": float(v(f"timeouts.{k}"))
-                for k in ("capture", "patches", "score", "plan", "execute", "measure")
+                for k in ("capture", "patches", "score", "plan", "plan_first", "execute", "measure")
             },
             calibrate=str(v("services.calibrate")),
             joint_states=str(v("joint_states_topic")),
             wait_for_server=float(v("timeouts.wait_for_server")),
             max_force=float(v("execute.max_force")),
             max_tracking_error=float(v("execute.max_tracking_error")),
-            screen=bool(v("screen_plans")),
         )
 
     # -- action -----------------------------------------------------------------------------------
@@ -391,6 +406,7 @@ class MissionNode(Node):
             should_cancel=lambda: goal_handle.is_cancel_requested or self.ports.stop.is_set(),
             max_plan_tries=int(self.get_parameter("max_plan_tries").value),
             max_screen_tries=int(self.get_parameter("max_screen_tries").value),
+            batch_planning=bool(self.get_parameter("screen_plans").value),
             calibrate=bool(self.get_parameter("calibrate_on_start").value),
         )
         log.info(

@@ -39,15 +39,17 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description.transforms import pose7_from_matrix, rotation_angle
 from scoop_planner import scoop_path as sp
 from scoop_planner.cell_geometry import CellGeometry
+from scoop_planner.codes import PlanCode
 from scoop_planner.errors import PlannerError
 from scoop_planner.path_timing import JointLimits, JointMove, PathMove, TimingError
-from scoop_planner.rigid_transforms import pose7_from_matrix, rotation_angle
 from scoop_planner.tray_collision import TrayCollisionModel
 from scoop_planner.ur5e_kinematics import DEFAULT_LOWER, DEFAULT_UPPER, JOINT_NAMES, UR5eKinematics
 
@@ -59,27 +61,21 @@ __all__ = [
     "JOINT_LIMIT",
     "SUCCESS",
     "UNREACHABLE",
+    "FirstFeasible",
     "PlannedTrajectory",
     "PlannerConfig",
     "ScoopTrajectoryPlanner",
     "TrajectoryError",
 ]
 
-# PlanScoopTrajectory.srv error codes (checked against the service by the tests).
-SUCCESS = 0
-UNREACHABLE = 1
-JOINT_LIMIT = 2
-COLLISION = 3
-INVALID_REQUEST = 4
-DISCONTINUOUS = 5
-CODE_NAMES = {
-    SUCCESS: "SUCCESS",
-    UNREACHABLE: "UNREACHABLE",
-    JOINT_LIMIT: "JOINT_LIMIT",
-    COLLISION: "COLLISION",
-    INVALID_REQUEST: "INVALID_REQUEST",
-    DISCONTINUOUS: "DISCONTINUOUS",
-}
+# PlanScoopTrajectory.srv error codes (scoop_planner.codes reads them from the service).
+SUCCESS = PlanCode.SUCCESS
+UNREACHABLE = PlanCode.UNREACHABLE
+JOINT_LIMIT = PlanCode.JOINT_LIMIT
+COLLISION = PlanCode.COLLISION
+INVALID_REQUEST = PlanCode.INVALID_REQUEST
+DISCONTINUOUS = PlanCode.DISCONTINUOUS
+CODE_NAMES = {int(code): code.name for code in PlanCode}
 
 
 # The arm's rest configuration at the measuring pose (elbow up, wrist turned toward the tray):
@@ -191,6 +187,23 @@ class PlannedTrajectory:
     @property
     def duration(self) -> float:
         return float(self.time_from_start[-1])
+
+
+@dataclass(frozen=True)
+class FirstFeasible:
+    """What :meth:`ScoopTrajectoryPlanner.plan_first` found.
+
+    Attributes:
+        index: of the planned action in the ranked list; -1 = none planned.
+        trajectory: its plan (None when none planned).
+        failures: codes (SUCCESS..DISCONTINUOUS) of the actions tried before it, in order.
+        planned: full plans made (the last one succeeded when ``index >= 0``).
+    """
+
+    index: int
+    trajectory: PlannedTrajectory | None
+    failures: list[int]
+    planned: int
 
 
 @dataclass
@@ -637,6 +650,36 @@ class ScoopTrajectoryPlanner:
             return self._sample(pieces)
         assert best_err is not None
         raise best_err
+
+    def plan_first(
+        self,
+        actions: Sequence[tuple[float, float, float, float, float]],
+        start_joints: np.ndarray,
+        max_plans: int = 0,
+    ) -> FirstFeasible:
+        """Plan the first feasible of ranked actions ``(x, y, yaw, depth, surface_z)`` from ``start_joints``.
+
+        Each action is screened (:meth:`screen`, a few ms) and, if it passes, planned in full
+        (:meth:`plan`, ~0.1 s), best first, until one plans or ``max_plans`` (> 0) full plans
+        have failed. One call does what a client would otherwise ask action by action.
+        """
+        failures: list[int] = []
+        planned = 0
+        for i, (x, y, yaw, depth, surface_z) in enumerate(actions):
+            if max_plans > 0 and planned >= max_plans:
+                break
+            quick = self.screen(x, y, yaw, depth, surface_z, start_joints)
+            if quick is not None:
+                failures.append(int(quick.code))
+                continue
+            planned += 1
+            try:
+                return FirstFeasible(
+                    i, self.plan(x, y, yaw, depth, surface_z, start_joints), failures, planned
+                )
+            except TrajectoryError as exc:
+                failures.append(int(exc.code))
+        return FirstFeasible(-1, None, failures, planned)
 
     def _sample(self, pieces: list[tuple[object, int]]) -> PlannedTrajectory:
         """Concatenate the timed pieces and sample them every ``sample_period``."""
