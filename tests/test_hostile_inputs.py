@@ -60,7 +60,7 @@ TOPICS = [  # what the graph's nodes subscribe to
     (JointState, "/joint_states"),
     (PoseStamped, "/cartesian_compliance_controller/target_frame"),
     (PoseStamped, "/cartesian_compliance_controller/current_pose"),
-    (WrenchStamped, "/cartesian_compliance_controller/ft_sensor_wrench"),
+    (WrenchStamped, "/force_torque_sensor_broadcaster/wrench"),
     (Image, "/camera/camera/color/image_raw"),
     (Image, "/camera/camera/aligned_depth_to_color/image_raw"),
     (CameraInfo, "/camera/camera/color/camera_info"),

@@ -66,6 +66,7 @@ ROS |= {
     "rosgraph_msgs",
     "sensor_msgs",
     "std_msgs",
+    "std_srvs",
     "trajectory_msgs",
     "unique_identifier_msgs",
 } | set(PYTHON_PACKAGES)

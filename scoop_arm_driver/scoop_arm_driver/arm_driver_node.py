@@ -9,8 +9,12 @@ only (so the same node drives the simulator and a real UR5e):
    ``transfer_stiffness`` (default hard) in the free-space phases APPROACH and TO_MEASURE,
    switched where the phase changes (the planned motion is at rest there);
 2. streams ``<controller>/target_frame`` (PoseStamped, base frame) along the trajectory at
-   ``stream_rate``, while watching ``<controller>/current_pose`` and
-   ``<controller>/ft_sensor_wrench``. The schedule's clock (:mod:`stream_clock`) waits for
+   ``stream_rate``, while watching ``<controller>/current_pose`` and the F/T sensor's
+   ``wrench_topic`` (the UR driver's force_torque_sensor_broadcaster: the FZI controller
+   subscribes to a wrench, it publishes none). Before a scoop that starts in free space the
+   sensor is zeroed (``zero_ft_service``); without a fresh wrench the goal is refused before
+   the arm moves, and a wrench that goes stale mid-scoop aborts and retracts
+   (FORCE_SENSOR_UNAVAILABLE): no scoop runs with its force limit silently off. The schedule's clock (:mod:`stream_clock`) waits for
    the arm: in free space it slows between ``slowdown_error`` and ``stop_error`` of tracking
    error, and before the scoop enters the soil it holds until the arm is within
    ``settle_tolerance`` of the surface pose (at most ``settle_time``); an arm that does not
@@ -46,7 +50,9 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
+from std_srvs.srv import Trigger
 
 from scoop_arm_driver.conversions import (
     double_parameters,
@@ -64,16 +70,18 @@ from scoop_arm_driver.stream_clock import FREE_PHASES, StreamClock
 from scoop_arm_driver.trajectory_stream import StreamSchedule
 from scoop_description import CELL
 from scoop_msgs.action import ExecuteScoop
+from scoop_msgs.msg import ScoopTrajectory
 from scoop_node import Param, Parameters, run
 
 R = ExecuteScoop.Result
+PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
 _FLOATS = {  # name: (default, description, min, max)
     "stream_rate": (100.0, "target_frame publication rate, Hz", 1.0, 1000.0),
     "feedback_rate": (10.0, "action feedback rate, Hz", 0.1, 100.0),
     "default_max_force": (CELL.default_max_force, "force limit when the goal gives 0, N", 1.0, 1000.0),
     "default_max_tracking_error": (0.15, "tracking-error limit when the goal gives 0, m", 0.001, 1.0),
     "controller_timeout": (3.0, "wait for the controller's pose and parameter services, s", 0.1, 60.0),
-    "state_timeout": (0.5, "largest age of current_pose while streaming, s", 0.01, 10.0),
+    "state_timeout": (0.5, "largest age of current_pose and of the wrench while streaming, s", 0.01, 10.0),
     "max_start_error": (0.05, "largest distance of the trajectory's first pose from the arm, m", 0.001, 1.0),
     "retract_height": (0.1, "retract distance along up_axis after an abort or cancel, m", 0.0, 0.5),
     "retract_speed": (0.1, "peak retract speed, m/s", 0.001, 1.0),
@@ -105,6 +113,21 @@ PARAMETERS = (
         read_only=True,
     ),
     Param("base_frame", "str", "base_link", "frame of target and current poses", read_only=True),
+    Param(
+        "wrench_topic",
+        "str",
+        "/force_torque_sensor_broadcaster/wrench",
+        "geometry_msgs/WrenchStamped of the F/T sensor (the UR driver's force_torque_sensor_broadcaster); "
+        "its force norm is what the force limit bounds",
+        read_only=True,
+    ),
+    Param(
+        "zero_ft_service",
+        "str",
+        "/io_and_status_controller/zero_ftsensor",
+        "std_srvs/Trigger that zeroes the F/T sensor, called in free space before each scoop; empty = never",
+        read_only=True,
+    ),
     Param(
         "transfer_stiffness",
         "int",
@@ -142,6 +165,10 @@ class _Latest:
         with self._lock:
             self.value, self.stamp = value, time.monotonic()
 
+    def clear(self) -> None:
+        with self._lock:
+            self.value = None
+
     def get(self, max_age: float) -> np.ndarray | None:
         with self._lock:
             if self.value is None or time.monotonic() - self.stamp > max_age:
@@ -150,9 +177,10 @@ class _Latest:
 
 
 class _Abort(Exception):
-    def __init__(self, code: int, message: str) -> None:
+    def __init__(self, code: int, message: str, moved: bool = False) -> None:
         super().__init__(message)
         self.code = code
+        self.moved = moved  # the arm had started moving (a lost wrench mid-scoop: retract)
 
 
 class ArmDriverNode(Node):
@@ -166,7 +194,10 @@ class ArmDriverNode(Node):
         self._pose = _Latest()
         self._force = _Latest()
         self.create_subscription(PoseStamped, f"{ctrl}/current_pose", self._on_pose, 10)
-        self.create_subscription(WrenchStamped, f"{ctrl}/ft_sensor_wrench", self._on_wrench, 10)
+        self._wrench_topic = str(self.get_parameter("wrench_topic").value)
+        self.create_subscription(WrenchStamped, self._wrench_topic, self._on_wrench, qos_profile_sensor_data)
+        zero = str(self.get_parameter("zero_ft_service").value)
+        self._zero_ft = self.create_client(Trigger, zero) if zero else None
         self._target_pub = self.create_publisher(PoseStamped, f"{ctrl}/target_frame", 10)
         self._set_params = self.create_client(SetParameters, f"{ctrl}/set_parameters")
         self._get_params = self.create_client(GetParameters, f"{ctrl}/get_parameters")
@@ -234,6 +265,44 @@ class ArmDriverNode(Node):
                 R.CONTROLLER_UNAVAILABLE, f"the controller's stiffness reads back {read}, not {wanted}"
             )
         return read
+
+    def _check_force_sensor(self, schedule: StreamSchedule) -> None:
+        """Refuse a goal without a live wrench; zero the sensor first when it starts in free space.
+
+        No scoop runs without its force limit: the wrench must be fresh (within state_timeout)
+        before the arm moves. A trajectory that starts with APPROACH starts in free space (at
+        the measuring pose), where the sensor is zeroed (the real sensor drifts and carries the
+        tool's weight); one that does not (the move out of the soil after an abort) is not zeroed.
+        """
+        wait = float(self._p("controller_timeout"))
+        deadline = time.monotonic() + wait
+        while self._force.get(float(self._p("state_timeout"))) is None:
+            if time.monotonic() > deadline:
+                raise _Abort(
+                    R.FORCE_SENSOR_UNAVAILABLE,
+                    f"no wrench on {self._wrench_topic} within {wait:g} s: no scoop runs without its force "
+                    "limit (is the force_torque_sensor_broadcaster active?)",
+                )
+            time.sleep(0.02)
+        if self._zero_ft is None or int(schedule.phase[0]) != PHASE_APPROACH:
+            return
+        if not self._zero_ft.wait_for_service(timeout_sec=wait):
+            raise _Abort(
+                R.FORCE_SENSOR_UNAVAILABLE,
+                f"the F/T zeroing service {self._zero_ft.srv_name} is not available (zero_ft_service; empty = never zero)",
+            )
+        try:
+            answer = self._wait(self._zero_ft.call_async(Trigger.Request()), wait, self._zero_ft.srv_name)
+        except _Abort as abort:
+            raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"zeroing the F/T sensor: {abort}") from None
+        if not answer.success:
+            raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"zeroing the F/T sensor failed: {answer.message}")
+        self._force.clear()  # readings from before the zeroing are stale
+        deadline = time.monotonic() + wait
+        while self._force.get(float(self._p("state_timeout"))) is None:
+            if time.monotonic() > deadline:
+                raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"no wrench on {self._wrench_topic} after zeroing")
+            time.sleep(0.02)
 
     # ------------------------------------------------------------------ streaming
     def _now(self) -> float:
@@ -310,6 +379,13 @@ class ArmDriverNode(Node):
                 raise _Abort(
                     R.CONTROLLER_UNAVAILABLE,
                     f"no current_pose from the controller for {state_timeout:.2f} s while streaming",
+                )
+            if force is None and monitor is not None:
+                raise _Abort(
+                    R.FORCE_SENSOR_UNAVAILABLE,
+                    f"no wrench on {self._wrench_topic} for {state_timeout:.2f} s while streaming: "
+                    "the force limit cannot be enforced",
+                    moved=True,
                 )
             if monitor is not None:
                 if goal_handle.is_cancel_requested or self.stopping.is_set():
@@ -424,6 +500,7 @@ class ArmDriverNode(Node):
                     f"the trajectory starts {gap:.3f} m from the arm's current pose "
                     f"(max_start_error {float(self._p('max_start_error')):.3f} m): plan from the current joints",
                 )
+            self._check_force_sensor(schedule)
             goal_level = int(goal.stiffness)
             transfer = int(self._p("transfer_stiffness"))
 
@@ -442,7 +519,9 @@ class ArmDriverNode(Node):
                 result.error_code, result.error_msg = R.SUCCESS, ""
         except _Abort as abort:
             result.error_code, result.error_msg = abort.code, str(abort)
-            if abort.code in (R.FORCE_LIMIT, R.TRACKING_ERROR):
+            if abort.code in (R.FORCE_LIMIT, R.TRACKING_ERROR) or (
+                abort.code == R.FORCE_SENSOR_UNAVAILABLE and abort.moved
+            ):
                 self._retract(goal_handle, self._pose.get(1e9))
                 result.error_msg += "; the arm was retracted"
             self.get_logger().warn(f"scoop aborted ({abort.code}): {result.error_msg}")

@@ -213,6 +213,52 @@ def test_a_controller_that_goes_silent_while_streaming_ends_the_goal(driver, con
     assert time.monotonic() - t_silent < STATE_TIMEOUT + 3.0
 
 
+@pytest.mark.parametrize("controller", [{"publish_wrench": False}], indirect=True)
+def test_without_a_wrench_no_scoop_runs(driver, ros_node) -> None:
+    """No F/T stream: the goal is refused before the arm moves (never a scoop without its force limit)."""
+    _, client, _ = driver
+    log = PoseLog(ros_node)
+    z0 = log.now()
+    res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+    assert res.status == GoalStatus.STATUS_ABORTED
+    assert res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE
+    assert "/force_torque_sensor_broadcaster/wrench" in res.result.error_msg
+    assert abs(log.now() - z0) < 1e-3  # the arm never moved
+
+
+@pytest.mark.parametrize("controller", [{"wrench_for": 1.0}], indirect=True)
+def test_a_wrench_that_stops_mid_scoop_aborts_and_retracts(driver, ros_node) -> None:
+    _, client, _ = driver
+    log = PoseLog(ros_node)
+    t0 = time.monotonic()
+    res = get_result(_send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT)), 60)
+    assert res.status == GoalStatus.STATUS_ABORTED
+    assert res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE and "while streaming" in res.result.error_msg
+    assert "retracted" in res.result.error_msg and res.result.duration < 8.0
+    time.sleep(0.5)
+    assert log.now() > log.since(t0).min() + 0.08  # retracted up from where it stopped
+
+
+def _approach_dip(depth: float, duration: float) -> ScoopTrajectory:
+    """``_dip`` whose first half is labelled APPROACH (it starts in free space, as a scoop does)."""
+    msg = _dip(depth, duration)
+    phase = np.frombuffer(bytes(msg.phase), dtype=np.uint8).copy()
+    phase[: phase.size // 4] = ScoopTrajectory.PHASE_APPROACH
+    msg.phase = bytes(phase)
+    return msg
+
+
+@pytest.mark.parametrize("controller", [{"zero_fails": True}], indirect=True)
+def test_a_scoop_from_free_space_zeroes_the_sensor_first(driver, ros_node) -> None:
+    """The zeroing service is called before a scoop that starts in free space; if it fails the goal
+    is refused, while a move that starts in the soil (no APPROACH) is not zeroed and runs."""
+    _, client, _ = driver
+    res = get_result(_send(client, _goal(_approach_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+    assert res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE and "zeroing" in res.result.error_msg
+    res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+    assert res.result.error_code == R.SUCCESS, res.result.error_msg
+
+
 def test_bad_goals_get_codes_and_the_driver_keeps_serving(driver, ros_node) -> None:
     g, client, _ = driver
     bad = _dip(0.02, 1.0)

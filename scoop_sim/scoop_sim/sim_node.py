@@ -8,13 +8,17 @@ Two nodes in one process and one executor:
   ~/ground_truth (scoop_msgs/ScoopGroundTruth, latched: published when a scoop ends, i.e. the
   bowl leaves the soil after penetrating, and again when the held volume changes later),
   /clock (rosgraph_msgs/Clock: simulated seconds since the node started, after every physics
-  step; a node started with ``use_sim_time:=true`` runs on it, as with any ROS simulator)
-and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain).
+  step; a node started with ``use_sim_time:=true`` runs on it, as with any ROS simulator),
+  /force_torque_sensor_broadcaster/wrench (WrenchStamped in ``tool0_controller``: the soil's
+  force and torque at the flange, as the UR driver's broadcaster publishes the arm's F/T sensor,
+  minus the offset of the last zeroing)
+and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain) and, as the UR driver does,
+/io_and_status_controller/zero_ftsensor (std_srvs/Trigger: the current reading becomes zero).
 
 ``/cartesian_compliance_controller`` (the FZI controller's interface) subscribes
-~/target_frame (PoseStamped of scoop_tip in base_link), publishes ~/current_pose and
-~/ft_sensor_wrench (soil force and torque on the scoop at scoop_tip, in scoop_tip), and owns
-the run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad).
+~/target_frame (PoseStamped of scoop_tip in base_link), publishes ~/current_pose, and owns
+the run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The
+FZI controller publishes no wrench; the sensor's is the broadcaster's.)
 
 Physics runs at the scene's fixed step, `real_time_factor` times wall time, or slower where the
 machine cannot keep up (then /clock falls behind wall time). Bad input (NaN,
@@ -36,7 +40,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 
+from scoop_description import CELL
+from scoop_description.transforms import matrix_from_pose
 from scoop_msgs.msg import ScoopGroundTruth
 from scoop_msgs.srv import ResetTerrain
 from scoop_node import Param, Parameters, run
@@ -115,7 +122,6 @@ class ComplianceControllerNode(Node):
         self._on_stiffness({})
         self.create_subscription(PoseStamped, "~/target_frame", self._on_target, 10)
         self.pose_pub = self.create_publisher(PoseStamped, "~/current_pose", 10)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "~/ft_sensor_wrench", 10)
         self.T_base_tray = np.linalg.inv(sim.T_tray_base)
         self.shoulder_tray = shoulder_in_tray(sim.T_tray_base)
         # the target's twist from the stream of targets (stamps in ROS time), fed forward as
@@ -166,13 +172,9 @@ class ComplianceControllerNode(Node):
             self.sim.controller.target_twist = np.zeros(6)
             self._twist_fed = False
 
-    def publish_state(self, header_base: Header, header_tool: Header) -> None:
+    def publish_state(self, header_base: Header) -> None:
         T_tray_tool = self.sim.tool_pose()
         self.pose_pub.publish(conv.pose_stamped(self.T_base_tray @ T_tray_tool, header_base))
-        f_tray, point = self.sim.soil_force, self.sim.soil_point
-        R = T_tray_tool[:3, :3]
-        torque = np.cross(point - T_tray_tool[:3, 3], f_tray)
-        self.wrench_pub.publish(conv.wrench_stamped(R.T @ f_tray, R.T @ torque, header_tool))
 
 
 class SimNode(Node):
@@ -193,6 +195,10 @@ class SimNode(Node):
         self.depth_pub = self.create_publisher(Image, "/camera/camera/aligned_depth_to_color/image_raw", 2)
         self.info_pub = self.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 2)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, "/force_torque_sensor_broadcaster/wrench", 10)
+        self._ft_bias = np.zeros(6)  # the reading at the last zeroing (force N, torque Nm)
+        self.T_tip_flange = np.linalg.inv(matrix_from_pose(CELL.T_flange_tip))
+        self.create_service(Trigger, "/io_and_status_controller/zero_ftsensor", self._on_zero_ft)
         self.truth_pub = self.create_publisher(ScoopGroundTruth, "~/ground_truth", LATCHED)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self._clock_steps = 0  # physics steps since start (terrain resets do not rewind /clock)
@@ -251,6 +257,21 @@ class SimNode(Node):
         self.get_logger().warning(f"reset_terrain rejected: {res.error_msg}")
         return res
 
+    def _flange_wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """The soil's force (N) and torque (Nm) on the tool at the flange, in the flange frame (3,) each."""
+        T_tray_flange = self.sim.tool_pose() @ self.T_tip_flange
+        R = T_tray_flange[:3, :3]
+        f_tray = self.sim.soil_force
+        torque = np.cross(self.sim.soil_point - T_tray_flange[:3, 3], f_tray)
+        return R.T @ f_tray, R.T @ torque
+
+    def _on_zero_ft(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        force, torque = self._flange_wrench()
+        self._ft_bias = np.concatenate([force, torque])
+        response.success = True
+        response.message = f"F/T sensor zeroed (offset {np.linalg.norm(force):.2f} N)"
+        return response
+
     def _header(self, frame: str) -> Header:
         return Header(stamp=self.get_clock().now().to_msg(), frame_id=frame)
 
@@ -291,7 +312,13 @@ class SimNode(Node):
                     self._header("base_link"),
                 )
             )
-            self.controller.publish_state(self._header("base_link"), self._header("scoop_tip"))
+            self.controller.publish_state(self._header("base_link"))
+            force, torque = self._flange_wrench()
+            self.wrench_pub.publish(
+                conv.wrench_stamped(
+                    force - self._ft_bias[:3], torque - self._ft_bias[3:], self._header("tool0_controller")
+                )
+            )
         self._publish_truth()
         rate = float(self.get_parameter("camera_rate").value)
         if rate > 0 and now - self._last_cam >= 1.0 / rate:
