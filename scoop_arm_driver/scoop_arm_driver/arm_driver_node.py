@@ -75,6 +75,7 @@ from scoop_node import Param, Parameters, run
 
 R = ExecuteScoop.Result
 PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
+MAX_SIM_STEP = 0.05  # s of schedule per stream tick on the simulator's /clock (5x real time at 100 Hz)
 _FLOATS = {  # name: (default, description, min, max)
     "stream_rate": (100.0, "target_frame publication rate, Hz", 1.0, 1000.0),
     "feedback_rate": (10.0, "action feedback rate, Hz", 0.1, 100.0),
@@ -353,7 +354,10 @@ class ArmDriverNode(Node):
             dt = wall - last_wall
             if sim_time:  # the schedule runs on the simulator's /clock: a slow simulator slows it
                 now = self._now()
-                dt, last_motion = max(0.0, now - last_motion), now
+                # a loaded simulator steps in bursts (up to 0.4 s of physics per tick): the
+                # target follows at most MAX_SIM_STEP s of schedule per tick, never in one jump
+                # (a 0.4 s jump put the target 0.2 m ahead on a free move: TRACKING_ERROR)
+                dt, last_motion = min(max(0.0, now - last_motion), MAX_SIM_STEP), now
                 if dt > 0.0:
                     advanced_at = wall
                 elif wall - advanced_at > state_timeout:

@@ -185,9 +185,12 @@ def test_soft_and_hard_scoops_reach_the_measuring_pose(graph, ros_node) -> None:
     ]:
         traj = _plan(plan, x, 0.0, 0.0, 0.05, level)
         n_truth = len(truths)
-        handle = send_goal(
-            execute, ExecuteScoop.Goal(trajectory=traj, stiffness=level), 30, watch.on_feedback
-        )
+        # 160 N, twice the default: this test is about reaching the measuring pose (the limit has
+        # tests of its own). Unloaded the hard scoop peaks at ~43 N; when the 2 cores are
+        # overloaded the simulator steps in bursts of up to 0.4 s of physics and the stop-and-go
+        # blade has read 80.4-80.9 N.
+        goal = ExecuteScoop.Goal(trajectory=traj, stiffness=level, max_force=2.0 * _P["default_max_force"])
+        handle = send_goal(execute, goal, 30, watch.on_feedback)
         assert handle.accepted
         _wait_phase(watch, handle, {ScoopTrajectory.PHASE_DRAG, ScoopTrajectory.PHASE_CLOSE}, 120)
         in_soil = _read_stiffness(params)  # read back from the simulator's controller mid-scoop
@@ -196,6 +199,9 @@ def test_soft_and_hard_scoops_reach_the_measuring_pose(graph, ros_node) -> None:
             res.result.error_msg
         )
         assert in_soil == expected
+        print(
+            f"[test] stiffness {level}: peak force {res.result.peak_force:.1f} N, peak tracking error {res.result.peak_tracking_error:.3f} m"
+        )
         assert res.result.peak_force > 1.0  # the soil pushed back
         # at rest the controller's steady-state error is tiny (gravity compensated; the held
         # sand's weight, ~3 N at ~0.1 m, tilts the 20 Nm/rad wrist by ~1 deg): 2 cm and 3 deg
