@@ -13,6 +13,8 @@
   <exec_depend>scoop_model</exec_depend>
   <exec_depend>scoop_planner</exec_depend>
   <exec_depend>scoop_bringup</exec_depend>
+  <exec_depend>scoop_node</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

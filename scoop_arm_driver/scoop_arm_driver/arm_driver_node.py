@@ -358,16 +358,14 @@ class ArmDriverNode(Node):
                 # target follows at most MAX_SIM_STEP s of schedule per tick, never in one jump
                 # (a 0.4 s jump put the target 0.2 m ahead on a free move: TRACKING_ERROR)
                 dt, last_motion = min(max(0.0, now - last_motion), MAX_SIM_STEP), now
+                # A simulator that stops stepping (starved by a loaded machine: a respawning
+                # node took both cores for seconds) holds the schedule, as it holds the arm; a
+                # dead one is noticed by its current_pose going stale. Only the retract goes on
+                # by the wall clock after state_timeout without /clock.
                 if dt > 0.0:
                     advanced_at = wall
-                elif wall - advanced_at > state_timeout:
-                    if monitor is not None:
-                        raise _Abort(
-                            R.CONTROLLER_UNAVAILABLE,
-                            f"/clock has not advanced for {wall - advanced_at:.2f} s (use_sim_time is on): "
-                            "is the simulator running?",
-                        )
-                    dt = wall - last_wall  # the retract goes on by the wall clock
+                elif monitor is None and wall - advanced_at > state_timeout:
+                    dt = wall - last_wall
             t = clock.advance(dt, error)
             last_wall = wall
             target, phase, progress = schedule.target(t)

@@ -296,7 +296,7 @@ def test_without_a_controller_the_goal_says_so(graph, ros_node) -> None:
 
 def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_node, controller) -> None:
     """A simulator running at a quarter of real time stretches the stream four-fold (the target
-    keeps pace with the simulated arm); a /clock that stops ends the goal with a sentence."""
+    keeps pace with the simulated arm); a /clock that stops holds the stream until it goes on."""
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
@@ -336,9 +336,16 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
         assert took > 3.0, (
             f"a 1 s dip at a quarter of real time took {took:.1f} s"
         )  # 1 s of wall time on the wall clock
-        running.clear()  # the simulator stops: /clock stands still
-        res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
-        assert res.result.error_code == R.CONTROLLER_UNAVAILABLE and "/clock" in res.result.error_msg
+        # the simulator stops stepping for 3 s mid-scoop (/clock stands still, the controller
+        # still answers): the stream holds, then finishes once /clock goes on
+        handle = _send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD))
+        time.sleep(1.0)
+        running.clear()
+        time.sleep(3.0)
+        assert not handle.get_result_async().done()  # held, not aborted and not finished
+        running.set()
+        res = get_result(handle, 60)
+        assert res.result.error_code == R.SUCCESS, res.result.error_msg
     finally:
         stop.set()
         thread.join()

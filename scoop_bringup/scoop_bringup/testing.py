@@ -29,6 +29,7 @@ from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import Supervisor, graph_environment
 from scoop_msgs.srv import ResetTerrain
+from scoop_node.goals import send_goal_once
 
 _counter = itertools.count()
 
@@ -213,24 +214,41 @@ def call(client, request, timeout: float = 30.0):
     return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
 
 
+class _PrintLogger:
+    @staticmethod
+    def warning(message: str) -> None:
+        print(f"[testing] {message}", flush=True)
+
+
 def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None, resend: int = 0):
     """Send an action goal and return its (accepted or rejected) goal handle.
 
-    ``resend``: how many times a goal left unanswered for ``timeout`` s is sent again (as a new
-    goal) before TimeoutError. DDS drops a service answer sent before the server has matched a
-    new client's reader, which on a loaded machine can take longer than the server waits; the
-    hostile-input suite measured 1 of 60 goals lost so. Resend only goals that are safe to
-    receive twice (a mission goal with its mission_id resumes its record)."""
-    for attempt in range(resend + 1):
-        try:
-            return wait_future(
-                client.send_goal_async(goal, feedback_callback=feedback_callback), timeout, "goal"
-            )
-        except TimeoutError:
-            if attempt == resend:
-                raise
-            print(f"[testing] goal to {client._action_name} unanswered within {timeout} s; sending it again")
-    raise AssertionError("unreachable")
+    ``resend``: how many times a goal left unanswered for ``timeout`` s is sent again, with the
+    same goal id (``scoop_node.goals.send_goal_once``: it runs at most once, and a copy refused
+    after a lost answer is followed by its id), before TimeoutError. DDS drops a service answer
+    sent before the server has matched a new client's reader, which on a loaded machine can
+    take longer than the server waits; the hostile-input suite measured 1 of 60 goals lost so."""
+
+    def wait(future, seconds: float) -> bool:
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        return done.wait(seconds)
+
+    handle = send_goal_once(
+        client,
+        client._action_type,
+        goal,
+        feedback_callback,
+        wait,
+        _PrintLogger() if resend else None,
+        resend_s=timeout,
+        total_s=timeout * (resend + 1),
+    )
+    if handle is None:
+        raise TimeoutError(
+            f"goal to {client._action_name} was not answered within {timeout} s ({resend} resends)"
+        )
+    return handle
 
 
 def get_result(goal_handle, timeout: float = 60.0):

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from action_msgs.msg import GoalStatus
 
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import resolve_graph
@@ -33,6 +34,7 @@ from scoop_model.cli_args import finite_or_none, float_in, int_in
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_msgs.srv import CaptureObservation, ResetTerrain
+from scoop_node.goals import send_goal_once
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.tray_geometry import tray_to_pixel
 from scoop_planner.decision import POLICIES
@@ -409,6 +411,9 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
                     )
                     return 1
                 result_future = handle.get_result_async()
+        if result_future.result().status == GoalStatus.STATUS_UNKNOWN:  # followed by id: never taken
+            print("[mission] the goal was not accepted (the mission node holds another mission)", flush=True)
+            return 1
         r = result_future.result().result
         wall = time.monotonic() - t_goal
         time.sleep(0.3)
@@ -459,35 +464,43 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             signal.signal(sig, handler)
 
 
+class _Interrupted(Exception):
+    """Ctrl-C while waiting for a goal's answer."""
+
+
+class _PrintLog:
+    """The logger send_goal_once reports a re-sent goal to: a [mission] line."""
+
+    @staticmethod
+    def warning(message: str) -> None:
+        print(f"[mission] {message}", flush=True)
+
+
 def _send_goal(client, goal, interrupted: threading.Event, timeout: float = 60.0):
     """Send the goal; the accepted goal handle, or None (refused, no answer, interrupted).
 
-    A goal left unanswered for GOAL_ANSWER_S is sent again: DDS drops an answer sent before the
-    server has matched this new client, which a loaded machine can delay past the server's wait.
-    The goal names its mission_id, so a second copy resumes the same record; one refused after a
-    lost answer (the first copy is running) is sent again until ``timeout``."""
-    end = time.monotonic() + timeout
-    lost = False
-    while time.monotonic() < end and not interrupted.is_set():
-        sent = client.send_goal_async(goal)
-        answer_by = min(end, time.monotonic() + GOAL_ANSWER_S)
-        while not sent.done() and time.monotonic() < answer_by and not interrupted.is_set():
+    A goal left unanswered for GOAL_ANSWER_S is sent again with the same goal id
+    (``scoop_node.goals.send_goal_once``): DDS drops an answer sent before the server has matched
+    this new client, which a loaded machine can delay past the server's wait. A copy refused
+    after a lost answer is refused because the first copy runs (a mission node takes one goal
+    at a time, an action server an id once): the goal is then followed by its id, and a server
+    that never took it answers the result request with STATUS_UNKNOWN (see ``run``)."""
+
+    def wait(future, seconds: float) -> bool:
+        end = time.monotonic() + seconds
+        while not future.done() and time.monotonic() < end:
+            if interrupted.is_set():
+                raise _Interrupted
             time.sleep(0.05)
-        if not sent.done():
-            if not interrupted.is_set() and time.monotonic() < end:
-                print(
-                    f"[mission] no answer to the goal within {GOAL_ANSWER_S:g} s; sending it again",
-                    flush=True,
-                )
-            lost = True
-            continue
-        handle = sent.result()
-        if handle is not None and handle.accepted:
-            return handle
-        if not lost:
-            return None
-        time.sleep(1.0)
-    return None
+        return future.done()
+
+    try:
+        handle = send_goal_once(
+            client, CollectSample, goal, None, wait, _PrintLog(), resend_s=GOAL_ANSWER_S, total_s=timeout
+        )
+    except _Interrupted:
+        return None
+    return handle if handle is not None and handle.accepted else None
 
 
 def _resend(client, goal, watch: MissionWatch, interrupted: threading.Event):

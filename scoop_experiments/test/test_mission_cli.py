@@ -90,15 +90,16 @@ class _Client:
     """An action client whose goal answers come from a script: None = lost, else accepted?"""
 
     def __init__(self, answers: list) -> None:
-        self.answers, self.sent = list(answers), 0
+        self.answers, self.sent, self.ids = list(answers), 0, []
 
-    def send_goal_async(self, _goal):
+    def send_goal_async(self, _goal, feedback_callback=None, goal_uuid=None):
         self.sent += 1
+        self.ids.append(bytes(goal_uuid.uuid))
         a = self.answers.pop(0)
         return _Future(None, False) if a is None else _Future(_Handle(a))
 
 
-def test_a_goal_whose_answer_is_lost_is_sent_again(monkeypatch, capsys):
+def test_a_goal_whose_answer_is_lost_is_sent_again_with_its_id(monkeypatch, capsys):
     import threading
 
     monkeypatch.setattr(mission_cli, "GOAL_ANSWER_S", 0.1)
@@ -106,9 +107,13 @@ def test_a_goal_whose_answer_is_lost_is_sent_again(monkeypatch, capsys):
     lost_then_accepted = _Client([None, True])
     assert mission_cli._send_goal(lost_then_accepted, object(), never, timeout=5.0).accepted
     assert lost_then_accepted.sent == 2 and "sending it again" in capsys.readouterr().out
-    # Refused after a lost answer: the lost copy is running; sent again until accepted.
+    assert len(set(lost_then_accepted.ids)) == 1  # the copy carries the same goal id
+    # Refused after a lost answer: the lost copy runs (the node takes one mission, an id once):
+    # followed by its id, not sent again and again (a new id would be refused while it runs).
     refused_while_running = _Client([None, False, True])
-    assert mission_cli._send_goal(refused_while_running, object(), never, timeout=5.0).accepted
+    handle = mission_cli._send_goal(refused_while_running, object(), never, timeout=5.0)
+    assert handle.accepted and refused_while_running.sent == 2
+    assert bytes(handle.goal_id.uuid) == refused_while_running.ids[0]
     # Refused at the first answer: refused, not sent again.
     refused = _Client([False, True])
     assert mission_cli._send_goal(refused, object(), never, timeout=5.0) is None and refused.sent == 1

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import threading
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -17,11 +16,9 @@ from typing import Any
 import numpy as np
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
-from rclpy.action.client import ClientGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from unique_identifier_msgs.msg import UUID
 
 from scoop_description import CELL
 from scoop_msgs.action import ExecuteScoop
@@ -36,6 +33,7 @@ from scoop_msgs.srv import (
     PlanToMeasure,
     ScoreActions,
 )
+from scoop_node.goals import send_goal_once
 from scoop_perception import tray_geometry
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError
@@ -105,50 +103,6 @@ class _ServerGone(Exception):
 # s a live arm driver may take to accept or reject a goal (a loaded 2-core machine answered in
 # over 10 s after a burst of hostile goals); a dead one is noticed sooner, by discovery
 GOAL_ANSWER_TIMEOUT = 30.0
-
-
-GOAL_RESEND_S = 8.0  # a goal left unanswered this long is sent again with the same goal id
-
-
-def send_goal_once(
-    client: ActionClient,
-    action_type: Any,
-    goal: Any,
-    feedback_callback: Callable[[Any], None] | None,
-    wait: Callable[[Any, float], bool],
-    logger: Any = None,
-    resend_s: float = GOAL_RESEND_S,
-    total_s: float = GOAL_ANSWER_TIMEOUT,
-) -> ClientGoalHandle | None:
-    """Send an action goal so that it runs at most once; its goal handle, or None if unanswered.
-
-    DDS drops a server's answer sent before it has matched a new client's response reader,
-    which on a loaded machine takes longer than the server waits: the goal runs, the client
-    never hears. So a goal left unanswered for ``resend_s`` is sent again with the SAME goal id:
-    an action server accepts a goal id once, so a copy is either the first to arrive (accepted or
-    rejected as usual) or rejected because the server already holds that id, and then the goal
-    is followed by its id (result and cancel requests name the id; a server that never accepted
-    it answers the result request with STATUS_UNKNOWN). ``wait(future, timeout)`` -> done?
-    (it may raise to give up early, e.g. when the server's node is gone)."""
-    goal_id = UUID(uuid=list(uuid.uuid4().bytes))
-    end = time.monotonic() + total_s
-    lost = False
-    while time.monotonic() < end:
-        sent = client.send_goal_async(goal, feedback_callback=feedback_callback, goal_uuid=goal_id)
-        if wait(sent, max(0.0, min(resend_s, end - time.monotonic()))) and sent.result() is not None:
-            handle = sent.result()
-            if handle.accepted or not lost:
-                return handle
-            # Rejected after an unanswered copy: the server holds this id (or was busy and never
-            # took it; the result request then says STATUS_UNKNOWN). Follow the goal by its id.
-            response = action_type.Impl.SendGoalService.Response(accepted=True)
-            return ClientGoalHandle(client, goal_id, response)
-        lost = True
-        if logger is not None and time.monotonic() < end:
-            logger.warning(
-                f"no answer to a goal within {resend_s:g} s; sending it again with the same goal id"
-            )
-    return None
 
 
 def _unseen(is_ready: Callable[[], bool], name: str) -> Callable[[], str]:
@@ -514,6 +468,7 @@ class RosPorts:
                 on_feedback,
                 lambda f, t: self._wait(f, t, unseen),
                 self.node.get_logger(),
+                total_s=GOAL_ANSWER_TIMEOUT,
             )
         except _ServerGone as why:
             raise StageError(MissionCode.EXECUTION_FAILED, f"scoop not executed: {why}") from None

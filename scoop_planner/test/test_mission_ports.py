@@ -83,7 +83,7 @@ def _wait(future, timeout) -> bool:
 
 def test_a_goal_whose_answer_is_lost_is_sent_again_with_its_id_and_runs_once():
     from scoop_msgs.action import ExecuteScoop
-    from scoop_planner.mission_ports import send_goal_once
+    from scoop_node.goals import send_goal_once
 
     # Answered at once: one copy.
     server = _GoalServer([])
