@@ -14,16 +14,15 @@ trips it takes. Prints the median and range per way and their ratio.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
-import threading
 import time
 
 import numpy as np
 
-from scoop_bringup.graph_spec import load_graph
-from scoop_bringup.supervisor import MAX_DOMAIN_ID, Supervisor, graph_environment
+from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_bringup.testing import call
+from scoop_experiments.bench_graph import one_node_graph
 from scoop_model.cli_args import int_in
 from scoop_msgs.msg import ScoopAction
 from scoop_msgs.srv import PlanFirstFeasible, PlanScoopTrajectory
@@ -38,15 +37,6 @@ MAX_PLANS = 100  # the mission's max_plan_tries
 def _msg(action: tuple[float, float, float, float, int]) -> ScoopAction:
     x, y, yaw, depth, stiffness = action
     return ScoopAction(x=float(x), y=float(y), yaw=float(yaw), depth=float(depth), stiffness=int(stiffness))
-
-
-def _call(client, request, timeout: float = 60.0):
-    done = threading.Event()
-    future = client.call_async(request)
-    future.add_done_callback(lambda _f: done.set())
-    if not done.wait(timeout):
-        raise TimeoutError(f"{client.srv_name} gave no answer within {timeout} s")
-    return future.result()
 
 
 def ranked_paths(seed: int) -> list[tuple[float, float, float, float, int]]:
@@ -80,7 +70,7 @@ def former_way(local: ScoopTrajectoryPlanner, plan_client, paths, q0: np.ndarray
         requests += 1
         req = PlanScoopTrajectory.Request(surface_z=SURFACE_Z, start_joints=[float(v) for v in q0])
         req.action = _msg((x, y, yaw, depth, stiffness))
-        if _call(plan_client, req).error_code == PlanScoopTrajectory.Response.SUCCESS:
+        if call(plan_client, req, 60.0).error_code == PlanScoopTrajectory.Response.SUCCESS:
             return i, requests
     return -1, requests
 
@@ -89,7 +79,7 @@ def one_request(first_client, paths, q0: np.ndarray) -> int:
     req = PlanFirstFeasible.Request(max_plans=MAX_PLANS, start_joints=[float(v) for v in q0])
     req.actions = [_msg(p) for p in paths]
     req.surface_z = [SURFACE_Z] * len(paths)
-    res = _call(first_client, req)
+    res = call(first_client, req, 60.0)
     return int(res.index) if res.error_code == PlanFirstFeasible.Response.SUCCESS else -1
 
 
@@ -104,18 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=78)
     args = ap.parse_args(argv)
 
-    import rclpy
-
-    env = graph_environment(args.domain_id)
     spec = {"package": "scoop_planner", "executable": "trajectory_node", "name": "scoop_trajectory"}
-    sup = Supervisor(load_graph([spec]), env, log=lambda _line: None)
-    sup.start()
-    os.environ.update(env)  # the same domain and loopback discovery as the node
-    rclpy.init()
-    node = rclpy.create_node("plan_bench")
-    spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
-    spinner.start()
-    try:
+    with one_node_graph(spec, args.domain_id, "plan_bench") as (node, _sup):
         plan_client = node.create_client(PlanScoopTrajectory, "/scoop_trajectory/plan")
         first_client = node.create_client(PlanFirstFeasible, "/scoop_trajectory/plan_first")
         for c in (plan_client, first_client):
@@ -149,10 +129,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"one ~/plan_first request:                    {_summary(batched)}")
         print(f"ratio one request / former: {statistics.median(batched) / statistics.median(former):.2f}")
         return 0
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        sup.stop()
 
 
 if __name__ == "__main__":

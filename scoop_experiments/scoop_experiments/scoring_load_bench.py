@@ -13,7 +13,6 @@ resident memory before and after the burst, and its peak.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import threading
@@ -21,8 +20,8 @@ import time
 
 import numpy as np
 
-from scoop_bringup.graph_spec import load_graph
-from scoop_bringup.supervisor import MAX_DOMAIN_ID, Supervisor, graph_environment
+from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_experiments.bench_graph import one_node_graph
 from scoop_model.cli_args import float_in, int_in
 from scoop_model.conversions import request_to_msg
 from scoop_model.scoring import ScoreRequest
@@ -77,24 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float_in(0.0, 3600.0, low_open=True), default=600.0, help="s")
     args = ap.parse_args(argv)
 
-    import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    env = graph_environment(args.domain_id)
     spec = {
         "package": "scoop_model",
         "executable": "scoring_node",
         "name": "scoop_scorer",
         "parameters": [{"model_path": args.model, "max_pending": args.max_pending}],
     }
-    sup = Supervisor(load_graph([spec]), env, log=lambda _line: None)
-    sup.start()
-    os.environ.update(env)  # the same domain and loopback discovery as the scorer
-    rclpy.init()
-    node = rclpy.create_node("scoring_load_bench")
-    spinner = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
-    spinner.start()
-    try:
+    with one_node_graph(spec, args.domain_id, "scoring_load_bench") as (node, sup):
         # The client's request history must hold the whole burst: with the default depth (10) a
         # reliable KEEP_LAST writer drops the oldest requests before they are sent in full.
         qos = QoSProfile(
@@ -148,10 +138,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  all answers: latency {summary([v for lat in by_kind.values() for v in lat])}")
         print(f"  scorer RSS: {rss0:.0f} MB before, {rss1:.0f} MB after, peak {peak:.0f} MB")
         return 0 if lost == 0 else 1
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        sup.stop()
 
 
 if __name__ == "__main__":
