@@ -276,15 +276,18 @@ class ArmDriverNode(Node):
         tool's weight); one that does not (the move out of the soil after an abort) is not zeroed.
         """
         wait = float(self._p("controller_timeout"))
-        deadline = time.monotonic() + wait
-        while self._force.get(float(self._p("state_timeout"))) is None:
-            if time.monotonic() > deadline:
-                raise _Abort(
-                    R.FORCE_SENSOR_UNAVAILABLE,
-                    f"no wrench on {self._wrench_topic} within {wait:g} s: no scoop runs without its force "
-                    "limit (is the force_torque_sensor_broadcaster active?)",
-                )
-            time.sleep(0.02)
+
+        def fresh_wrench(why: str) -> None:
+            deadline = time.monotonic() + wait
+            while self._force.get(float(self._p("state_timeout"))) is None:
+                if time.monotonic() > deadline:
+                    raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"no wrench on {self._wrench_topic} {why}")
+                time.sleep(0.02)
+
+        fresh_wrench(
+            f"within {wait:g} s: no scoop runs without its force limit "
+            "(is the force_torque_sensor_broadcaster active?)"
+        )
         if self._zero_ft is None or int(schedule.phase[0]) != PHASE_APPROACH:
             return
         if not self._zero_ft.wait_for_service(timeout_sec=wait):
@@ -299,11 +302,7 @@ class ArmDriverNode(Node):
         if not answer.success:
             raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"zeroing the F/T sensor failed: {answer.message}")
         self._force.clear()  # readings from before the zeroing are stale
-        deadline = time.monotonic() + wait
-        while self._force.get(float(self._p("state_timeout"))) is None:
-            if time.monotonic() > deadline:
-                raise _Abort(R.FORCE_SENSOR_UNAVAILABLE, f"no wrench on {self._wrench_topic} after zeroing")
-            time.sleep(0.02)
+        fresh_wrench("after zeroing")
 
     # ------------------------------------------------------------------ streaming
     def _now(self) -> float:
