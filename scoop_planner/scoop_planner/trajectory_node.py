@@ -253,6 +253,13 @@ class TrajectoryNode(Node):
             )
         return planner, latest, ""
 
+    def _planner_bug(self, exc: Exception, response, code: int):
+        """Log a planner exception with its traceback and answer it with ``code`` and a sentence."""
+        self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        response.error_code = code
+        response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
+        return response
+
     def _on_plan(self, request: PlanScoopTrajectory.Request, response: PlanScoopTrajectory.Response):
         a = request.action
         if a.stiffness not in (ScoopAction.STIFFNESS_SOFT, ScoopAction.STIFFNESS_HARD):
@@ -271,10 +278,7 @@ class TrajectoryNode(Node):
             self.get_logger().info(f"plan failed ({exc.code}): {exc}")
             return response
         except Exception as exc:  # a planner bug must not take the node down
-            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            response.error_code = INVALID_REQUEST
-            response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
-            return response
+            return self._planner_bug(exc, response, INVALID_REQUEST)
         response.trajectory = trajectory_to_msg(traj)
         response.trajectory.header.stamp = self.get_clock().now().to_msg()
         response.error_code = SUCCESS
@@ -302,10 +306,7 @@ class TrajectoryNode(Node):
         try:
             found = planner.plan_first(ranked, start, int(request.max_plans))
         except Exception as exc:  # a planner bug must not take the node down
-            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            response.error_code = PlanFirstFeasible.Response.INVALID_REQUEST
-            response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
-            return response
+            return self._planner_bug(exc, response, PlanFirstFeasible.Response.INVALID_REQUEST)
         response.failure_codes = found.failures
         response.planned = found.planned
         if found.trajectory is None:
@@ -333,10 +334,7 @@ class TrajectoryNode(Node):
             response.error_code, response.error_msg = PlanToMeasure.Response.BLOCKED, str(exc)
             return response
         except Exception as exc:  # a planner bug must not take the node down
-            self.get_logger().error(f"planner raised {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            response.error_code = PlanToMeasure.Response.BLOCKED
-            response.error_msg = f"the planner failed on this request ({type(exc).__name__}: {exc})"
-            return response
+            return self._planner_bug(exc, response, PlanToMeasure.Response.BLOCKED)
         response.trajectory = trajectory_to_msg(traj)
         response.trajectory.header.stamp = self.get_clock().now().to_msg()
         response.error_code = PlanToMeasure.Response.SUCCESS
