@@ -84,8 +84,13 @@ _FLOATS = {  # name: (default, description, min, max)
     "controller_timeout": (3.0, "wait for the controller's pose and parameter services, s", 0.1, 60.0),
     "state_timeout": (0.5, "largest age of current_pose and of the wrench while streaming, s", 0.01, 10.0),
     "max_start_error": (0.05, "largest distance of the trajectory's first pose from the arm, m", 0.001, 1.0),
-    "retract_height": (0.1, "retract distance along up_axis after an abort or cancel, m", 0.0, 0.5),
-    "retract_speed": (0.1, "peak retract speed, m/s", 0.001, 1.0),
+    "retract_height": (
+        CELL.retract_height,
+        "retract distance along up_axis after an abort or cancel, m",
+        0.0,
+        0.5,
+    ),
+    "retract_speed": (CELL.retract_speed, "peak retract speed, m/s", 0.001, 1.0),
     "settle_time": (2.0, "longest wait at the final pose for the arm to settle, s", 0.0, 30.0),
     "settle_tolerance": (0.01, "distance at which the arm counts as settled, m", 0.0001, 0.5),
     "settle_angle": (

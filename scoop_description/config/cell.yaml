@@ -26,3 +26,8 @@
     # Force limit on the scoop (norm at scoop_tip) when an ExecuteScoop goal gives none (the arm
     # driver's parameter); the mission pulls a jammed scoop out with twice this.
     default_max_force: 80.0                          # N
+    # After an abort (force limit) the arm driver pulls the tool straight up by this much at this
+    # peak speed (its retract_height / retract_speed defaults); the simulator's offline scoops
+    # (ScoopSim.execute) abort and retract the same way, so a database holds what the cell measures.
+    retract_height: 0.1                              # m
+    retract_speed: 0.1                               # m/s

@@ -83,6 +83,7 @@ class CellDescription:
         scoop_width: blade width, m.
         T_tray_measure: the measuring pose of scoop_tip in the tray frame (pose vector).
         default_max_force: N, force limit on a scoop whose ExecuteScoop goal gives none.
+        retract_height, retract_speed: m and m/s of the straight-up pull-out after an abort.
     """
 
     tray_size: tuple[float, float, float]
@@ -98,6 +99,8 @@ class CellDescription:
     scoop_width: float
     T_tray_measure: Pose6
     default_max_force: float
+    retract_height: float
+    retract_speed: float
 
     def intrinsics(self, width: int | None = None, height: int | None = None) -> np.ndarray:
         """3x3 camera matrix K for an image of width x height px (scaled from the cell's size)."""
@@ -150,6 +153,8 @@ def load_cell(path: Path | str | None = None) -> CellDescription:
         scoop_width=number("scoop.width"),
         T_tray_measure=pose("cell.T_tray_measure"),
         default_max_force=number("default_max_force"),
+        retract_height=number("retract_height"),
+        retract_speed=number("retract_speed"),
     )
 
 

@@ -14,10 +14,12 @@ On a database (normally the test database) and one model it measures:
   volume reaches B) after k scoops of the Table II trial; null where the trial ended sooner;
 - **deep mean fit**: MSE / MAE / bias of the deep mean (no support) per material;
 - **headroom**: Table II attempts (``scoop_evaluate``'s protocol) of greedy on the deep mean,
-  of the model, of a *material oracle* (a GP on the deep mean's residuals with kernel sigma^2
-  when two scoops met the same material, 0 otherwise (the two sides of a Partition / Layers
-  terrain hold different materials in every plan, so the material names the side too), noise and sigma^2 fitted by marginal
-  likelihood on all terrains of the database) and of a *spatial oracle* (an ARD RBF over the
+  of the model, of a *material oracle* (a GP on the deep mean's residuals whose kernel is
+  sigma^2 times an ARD RBF over the scoop's depth and stiffness when two scoops met the same
+  material, 0 otherwise: what knowing the material buys, that scoops of one material with
+  similar actions move together; the two sides of a Partition / Layers terrain hold different
+  materials in every plan, so the material names the side too; lengthscales, sigma^2 and noise
+  fitted by marginal likelihood on the terrain's own scoops) and of a *spatial oracle* (an ARD RBF over the
   scoop's tray x, y, depth and stiffness whose hyper-parameters are fitted on the terrain's
   own scoops). The oracles see facts no model has, so their attempts bound what any
   adaptation of this deep mean could gain on this database.
@@ -144,29 +146,51 @@ def same_material_kernel(labels: list[str | None]) -> np.ndarray:
     return (c[:, None] == c[None, :]).astype(np.float64)
 
 
-def group_nll(residual_groups: list[np.ndarray], outputscale: float, noise: float) -> float:
-    """Negative log marginal likelihood of residual groups under sigma^2 11^T + noise I per group."""
-    total = 0.0
-    for r in residual_groups:
-        n, s, ss = len(r), float(r.sum()), float(r @ r)
-        big = noise + n * outputscale
-        total += 0.5 * (
-            (ss - s * s / n) / noise
-            + s * s / (n * big)
-            + (n - 1) * math.log(noise)
-            + math.log(big)
-            + n * math.log(2 * math.pi)
-        )
-    return total
+def action_inputs_of(task: Task) -> np.ndarray:
+    """(N, 2) the material oracle's action inputs: scoop depth (m) and stiffness (0/1)."""
+    return np.column_stack([task.depth, task.stiffness.astype(np.float64)])
 
 
-def fit_material_oracle(residual_groups: list[np.ndarray]) -> tuple[float, float]:
-    """(sigma^2, noise) maximising the marginal likelihood of the groups (a log grid search)."""
-    pooled = np.concatenate(residual_groups)
-    var = max(float(pooled.var()), 1e-8)
-    grid = var * np.logspace(-3, 1, 41)
-    best = min(((group_nll(residual_groups, a, b), a, b) for a in grid for b in grid), key=lambda t: t[0])
-    return float(best[1]), float(best[2])
+def material_oracle_kernel(
+    labels: list[str | None], x: np.ndarray, lengthscales: np.ndarray, outputscale: float
+) -> np.ndarray:
+    """(N, N) outputscale * [same material] * RBF over the action inputs x (N, 2)."""
+    k = rbf(torch.as_tensor(x, dtype=torch.float64), torch.as_tensor(lengthscales), torch.tensor(outputscale))
+    return same_material_kernel(labels) * k.numpy()
+
+
+def fit_material_oracle(
+    inputs: list[np.ndarray], labels: list[list[str | None]], residuals: list[np.ndarray], steps: int = 200
+) -> tuple[np.ndarray, float, float]:
+    """(lengthscales (2,), outputscale, noise) of the material oracle's kernel, one set for every
+    terrain, maximising the summed marginal likelihood of the terrains' residuals (Adam on log
+    parameters, float64). inputs: per terrain (N, 2) action inputs; labels: per terrain the
+    material each scoop met; residuals: per terrain (N,)."""
+    xs = [torch.as_tensor(x, dtype=torch.float64) for x in inputs]
+    rs = [torch.as_tensor(r, dtype=torch.float64) for r in residuals]
+    same = [torch.as_tensor(same_material_kernel(lab)) for lab in labels]
+    var = max(float(torch.cat(rs).var()), 1e-6)
+    spread = np.maximum(np.concatenate(inputs).std(axis=0), 1e-3)
+    log_ls = torch.tensor(np.log(spread), dtype=torch.float64, requires_grad=True)
+    log_os = torch.tensor(math.log(0.5 * var), dtype=torch.float64, requires_grad=True)
+    log_noise = torch.tensor(math.log(0.5 * var), dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([log_ls, log_os, log_noise], lr=0.05)
+    for _ in range(steps):
+        opt.zero_grad()
+        nll = torch.zeros((), dtype=torch.float64)
+        for x, r, m in zip(xs, rs, same, strict=True):
+            k = m * rbf(x, torch.exp(log_ls), torch.exp(log_os))
+            k = k + (torch.exp(log_noise) + 1e-6) * torch.eye(len(r), dtype=torch.float64)
+            chol = torch.linalg.cholesky(k)
+            alpha = torch.cholesky_solve(r.unsqueeze(-1), chol).squeeze(-1)
+            nll = nll + 0.5 * r @ alpha + torch.log(torch.diagonal(chol)).sum()
+        (nll / sum(len(r) for r in rs)).backward()
+        opt.step()
+        with torch.no_grad():
+            log_noise.clamp_(math.log(1e-4 * var), math.log(10 * var))
+            log_ls.clamp_(math.log(1e-3), math.log(1e3))
+    with torch.no_grad():
+        return torch.exp(log_ls).numpy(), float(torch.exp(log_os)), float(torch.exp(log_noise))
 
 
 def spatial_inputs(task: Task) -> np.ndarray:
@@ -451,12 +475,7 @@ def headroom(
             "the published dataset has none): the oracle kernels need them"
         )
     else:
-        groups = []
-        for r, lab in zip(residuals, labels, strict=True):
-            lab_arr = np.array(lab, dtype=object)
-            groups += [r[lab_arr == m] for m in dict.fromkeys(lab)]
-        sigma2, noise = fit_material_oracle(groups)
-        out["material_oracle_fit"] = {"outputscale": sigma2, "noise": noise}
+        out["material_oracle_fit"] = {}
         out["spatial_oracle_fit"] = {}
     policies: dict[str, list] = {"greedy": [], "model": []}
     if not missing:
@@ -469,7 +488,16 @@ def headroom(
             "model": _ModelOnTask(model, f),
         }
         if not missing:
-            runs["material-oracle"] = TaskGP(t, m, sigma2 * same_material_kernel(labels[i]), noise, scale)
+            xa = action_inputs_of(t)
+            m_ls, sigma2, noise = fit_material_oracle([xa], [labels[i]], [residuals[i]])
+            out["material_oracle_fit"][t.name] = {
+                "lengthscales": m_ls.tolist(),
+                "outputscale": sigma2,
+                "noise": noise,
+            }
+            runs["material-oracle"] = TaskGP(
+                t, m, material_oracle_kernel(labels[i], xa, m_ls, sigma2), noise, scale
+            )
             x = spatial_inputs(t)
             ls, os_, nz = fit_spatial_oracle(x, residuals[i])
             out["spatial_oracle_fit"][t.name] = {"lengthscales": ls.tolist(), "outputscale": os_, "noise": nz}
@@ -560,11 +588,14 @@ def text_report(report: dict) -> str:
             f"  {name:16s} {_fmt(p['avg_attempts'], '5.1f')} {_fmt(p['max_attempts'], '5d')}  "
             f"{_fmt(p['vs_greedy'], '9.2f')}  {ranks}"
         )
-    if "material_oracle_fit" in h:
-        f = h["material_oracle_fit"]
-        lines.append(
-            f"  material oracle: sigma^2 {f['outputscale']:.3f}, noise {f['noise']:.3f} (normalised)"
-        )
+    for name in ("material_oracle_fit", "spatial_oracle_fit"):
+        fits = list(h.get(name, {}).values())
+        if fits:
+            share = np.median([f["outputscale"] / (f["outputscale"] + f["noise"]) for f in fits])
+            lines.append(
+                f"  {name.split('_')[0]} oracle: median share of the residual variance its kernel explains "
+                f"{share:.2f} over {len(fits)} terrains (fitted on each terrain's own scoops)"
+            )
     if "oracles_unavailable" in h:
         lines.append(f"  oracles left out: {h['oracles_unavailable']}")
     return "\n".join(lines) + "\n"

@@ -78,11 +78,28 @@ def test_reference_gp_matches_the_closed_form_posterior():
 
 
 def test_material_oracle_fit_recovers_the_group_variance():
+    # per terrain two materials, each with its own offset and its own trend over depth; noise 0.3
     rng = np.random.default_rng(0)
-    groups = [rng.normal(rng.normal(0, 1.0), 0.3, size=30) for _ in range(60)]
-    sigma2, noise = diagnose.fit_material_oracle(groups)
-    assert 0.5 < sigma2 < 2.0
-    assert 0.06 < noise < 0.14
+    inputs, labels, residuals = [], [], []
+    for _ in range(20):
+        depth, stiff = rng.uniform(0.01, 0.1, 30), rng.integers(0, 2, 30).astype(float)
+        lab = ["a" if i % 2 else "b" for i in range(30)]
+        level = {m: rng.normal(0, 1.0) for m in "ab"}
+        slope = {m: rng.normal(0, 10.0) for m in "ab"}
+        r = np.array(
+            [level[m] + slope[m] * (d - 0.05) for m, d in zip(lab, depth, strict=True)]
+        ) + rng.normal(0, 0.3, 30)
+        inputs.append(np.column_stack([depth, stiff]))
+        labels.append(lab)
+        residuals.append(r)
+    ls, sigma2, noise = diagnose.fit_material_oracle(inputs, labels, residuals)
+    assert 0.4 < sigma2 < 3.0
+    assert 0.05 < noise < 0.15
+    # scoops of one material 1 cm apart in depth move together; of different materials not at all
+    k = diagnose.material_oracle_kernel(
+        ["a", "a", "b"], np.array([[0.05, 0], [0.06, 0], [0.05, 0]]), ls, sigma2
+    )
+    assert k[0, 1] > 0.7 * sigma2 and k[0, 2] == 0.0
 
 
 def test_report_on_a_synthetic_database_where_residuals_follow_the_material(

@@ -68,6 +68,7 @@ class ScoopResult:
     times: np.ndarray = field(repr=False)  # (T,) s
     T_tray_tool: np.ndarray = field(repr=False)  # (T, 4, 4) executed scoop_tip poses
     sim_time: float = 0.0  # s of simulated time
+    force_limited: bool = False  # the soil force passed ScoopSim.max_force: aborted and retracted
 
 
 class ScoopSim:
@@ -81,7 +82,11 @@ class ScoopSim:
         cell: float = 0.005,
         timestep: float = TIMESTEP,
         spec: TerrainSpec | dict | None = None,
+        max_force: float | None = CELL.default_max_force,
     ) -> None:
+        if max_force is not None and not max_force > 0.0:
+            raise InvalidSpecError(f"max_force must be > 0 N or None (no limit), got {max_force}")
+        self.max_force = max_force
         self.width, self.height = int(width), int(height)
         self.terrain = Terrain(CELL.tray_size[:2], cell)
         self.model = build_model(self.terrain.nx, self.terrain.ny, self.width, self.height, timestep)
@@ -232,9 +237,12 @@ class ScoopSim:
         record: list | None,
         every: int = 10,
         until_out: bool = False,
-    ) -> None:
+        max_force: float | None = None,
+    ) -> bool:
         """Drive the controller's target along traj; until_out: stop once a scoop has ended (the
-        bowl left the soil after penetrating), which skips the rest of the rise."""
+        bowl left the soil after penetrating), which skips the rest of the rise. max_force: N,
+        stop (return True) at the first step whose soil force norm exceeds it, as the arm
+        driver's force limit aborts a goal; None: no limit."""
         pos, rot, phases = traj.dense(self.dt, settle)
         n_events = len(self.soil.events)
         twist = np.zeros((len(pos), 6))
@@ -248,6 +256,26 @@ class ScoopSim:
                 record.append((self.time, self.tool_pose()))
             if until_out and phases[k] >= PHASE_LIFT and len(self.soil.events) > n_events:
                 break
+            if max_force is not None and float(np.linalg.norm(self.soil_force)) > max_force:
+                return True
+        return False
+
+    def _retract(self, record: list | None) -> None:
+        """After an abort: pull the tool straight up (tray z) by cell.yaml's retract_height on a
+        minimum-jerk profile of peak speed retract_speed, with the free-space (hard) stiffness,
+        keeping its orientation, as the arm driver does; the scoop ends when the bowl leaves."""
+        T = self.tool_pose()
+        height, speed = CELL.retract_height, CELL.retract_speed
+        duration = 1.875 * height / speed
+        times = np.linspace(0.0, duration, max(2, math.ceil(duration / 0.05) + 1))
+        tau = times / duration
+        s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        poses = np.repeat(T[None], len(times), axis=0)
+        poses[:, 2, 3] = T[2, 3] + height * s
+        self.controller.stiffness = Stiffness.preset("hard")
+        self._track(
+            from_waypoints(times, poses, np.full(len(times), PHASE_LIFT)), 0.1, record, until_out=True
+        )
 
     # ------------------------------------------------------------------ the scoop
     def execute(
@@ -265,6 +293,9 @@ class ScoopSim:
         soil in PHASE_LIFT or later). The arm starts at the first pose (teleported there, or
         driven from where it is with full_cycle, which also moves it to the measuring pose after).
         stiffness: 'soft' / 0 (250 N/m, 6 Nm/rad) or 'hard' / 1 (750 N/m, 20 Nm/rad).
+        A soil force above ``self.max_force`` (default cell.yaml's default_max_force, the arm
+        driver's limit; None: none) aborts the scoop there and retracts the tool straight up, as
+        the graph's arm driver does; the outcome is what the bowl then holds (force_limited).
         Raises InvalidActionError for a malformed trajectory or stiffness, UnreachableError when
         the arm cannot reach the start pose.
         """
@@ -284,7 +315,9 @@ class ScoopSim:
         else:
             self._teleport(q0)
         self.controller.stiffness = stiff
-        self._track(traj, 0.15, record, until_out=not full_cycle)
+        aborted = self._track(traj, 0.15, record, until_out=not full_cycle, max_force=self.max_force)
+        if aborted:
+            self._retract(record)
         self.soil.finish()
         event = self.soil.events[-1] if len(self.soil.events) > n_events else None
         at_lift = float(self.soil.state.content.sum())
@@ -311,6 +344,7 @@ class ScoopSim:
             times=times,
             T_tray_tool=poses,
             sim_time=self.time - t_start,
+            force_limited=aborted,
         )
 
     def last_event(self) -> ScoopEvent | None:

@@ -15,7 +15,10 @@ and which vary smoothly in space (correlation length ``HIDDEN_SIGMA``), so that 
 scoops reveal them as on a real tray:
 
 - ``packing`` (multiplier near 1): how densely the material is packed, raising the soil's
-  strength and resistance;
+  strength and resistance; a tray-wide compaction (how the tray was filled: poured loose or
+  tamped; log-normal, TRAY_COMPACTION_SIGMA) times a local variation (the material's
+  packing_variance), so that the first scoops of a terrain tell how hard all of it is: whether a
+  deep stiff scoop stays under the arm's force limit or aborts;
 - ``jamming`` (multiplier, log-normal with sigma 0.35): how readily coarse grains form force
   chains against the blade (grain arrangement and angularity);
 - ``heap`` (0.5..1): how well a scoop's load heaps above the bowl's rim (moisture, fines);
@@ -54,6 +57,7 @@ MAX_SLOPE = math.radians(30.0)
 # scoops one grid step (2-3 cm) apart see nearly the same hidden soil and two 20 cm apart
 # see unrelated soil
 HIDDEN_SIGMA = 12.0
+TRAY_COMPACTION_SIGMA = 0.3  # log-std of the tray-wide packing factor (x0.74..x1.35 at 1 sigma)
 LAYER_THICKNESS_VARIATION = 0.35  # relative std of the top layer's thickness (Layers)
 FEATURE_KINDS: tuple[str, ...] = ("slope", "mound", "ridge", "trench")
 
@@ -344,12 +348,13 @@ class Terrain:
         surface (the interface). Call before any scoop; used alone to measure how much of an
         outcome the hidden fields decide (scoop_experiments.repeat_cv).
         """
-        r_pack, r_jam, r_heap, r_inflow, r_layer = (
-            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 7]).spawn(5)
+        r_pack, r_jam, r_heap, r_inflow, r_layer, r_tray = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 7]).spawn(6)
         )
         shape = self.height.shape
         sig = np.array([MATERIALS[n].packing_variance for n in MATERIAL_NAMES])[self.upper_a]
-        self.packing[:] = np.exp(sig * _smooth_field(r_pack, shape, HIDDEN_SIGMA))
+        compaction = TRAY_COMPACTION_SIGMA * float(r_tray.standard_normal())
+        self.packing[:] = np.exp(compaction + sig * _smooth_field(r_pack, shape, HIDDEN_SIGMA))
         self.jamming[:] = np.exp(0.35 * _smooth_field(r_jam, shape, HIDDEN_SIGMA))
         self.heap[:] = 0.5 + 0.5 * ndtr(_smooth_field(r_heap, shape, HIDDEN_SIGMA))
         self.inflow[:] = 0.85 + 0.3 * ndtr(_smooth_field(r_inflow, shape, HIDDEN_SIGMA))

@@ -1,0 +1,70 @@
+"""Offline scoops stop at the arm's force limit as the graph's do, and the tray-wide compaction
+decides which scoops reach it.
+
+- a deep stiff scoop in Rock passes the arm driver's default limit (cell.yaml): ScoopSim aborts
+  it there and pulls the tool straight up, out of the soil, as the arm driver does; without a
+  limit the same scoop runs through (far above the limit);
+- the limit is checked when the simulator is made;
+- the packing of two places 50 cm apart moves together from terrain to terrain (one tray-wide
+  compaction), so the first scoops of a terrain tell how hard the rest of it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from scoop_description import CELL
+from scoop_planner.scoop_motion import execute_action
+from scoop_sim.errors import InvalidSpecError
+from scoop_sim.sim import ScoopSim
+from scoop_sim.terrain import Terrain, TerrainSpec
+
+ROCK = {"composition": "single", "materials": ["Rock"], "features": [], "base_height": 0.10}
+DEEP_HARD = (0.0, 0.0, 0.0, 0.09, "hard")
+
+
+@pytest.mark.slow
+def test_a_scoop_past_the_force_limit_is_aborted_and_retracted(sim):
+    assert sim.max_force == CELL.default_max_force
+    sim.reset(0, ROCK)
+    surface = float(sim.surface_height(0.0, 0.0))
+    limited = execute_action(sim, *DEEP_HARD)
+    print(f"limited: peak {limited.peak_force:.1f} N, depth {limited.reached_depth * 100:.1f} cm")
+    assert limited.force_limited
+    # the step that passed the limit is the last in the soil: the peak is the limit, not far above
+    assert CELL.default_max_force < limited.peak_force < 1.3 * CELL.default_max_force
+    # retracted straight up: the last executed tool pose is above the surface, near the abort's x
+    last = limited.T_tray_tool[-1]
+    assert last[2, 3] > surface
+    sim.max_force = None
+    try:
+        sim.reset(0, ROCK)
+        free = execute_action(sim, *DEEP_HARD)
+    finally:
+        sim.max_force = CELL.default_max_force
+    print(f"no limit: peak {free.peak_force:.1f} N, depth {free.reached_depth * 100:.1f} cm")
+    assert not free.force_limited
+    assert free.peak_force > 1.3 * CELL.default_max_force
+    assert free.reached_depth > limited.reached_depth
+
+
+def test_the_force_limit_is_checked():
+    for bad in (0.0, -5.0, float("nan")):
+        with pytest.raises(InvalidSpecError, match="max_force"):
+            ScoopSim(width=64, height=48, max_force=bad)
+
+
+def test_compaction_is_shared_across_the_tray():
+    spec = TerrainSpec.from_dict({"composition": "single", "materials": ["Sand"], "features": []})
+    terrain = Terrain(CELL.tray_size[:2], 0.005)
+    a, b = [], []
+    for seed in range(40):
+        terrain.generate(spec, seed)
+        ix0, ix1, iy = terrain.nx // 2 - 50, terrain.nx // 2 + 50, terrain.ny // 2
+        a.append(np.log(terrain.packing[iy, ix0]))
+        b.append(np.log(terrain.packing[iy, ix1]))
+    r = float(np.corrcoef(a, b)[0, 1])
+    print(f"log packing 50 cm apart, 40 terrains: correlation {r:.2f}, std {np.std(a):.2f}")
+    assert r > 0.6
+    assert 0.2 < float(np.std(a)) < 0.5
