@@ -14,11 +14,14 @@
      deployed kernel is the average of the K fold kernels, fold kernel k on fold extractor k.
 5. Calibration: the terrains of ``TrainConfig.calibration_fraction`` are left out of step 4;
    the GP's outputscale and noise are then fitted by NLML on their residual tasks, the head and
-   lengthscale fixed (held-out residuals, as the deployment's are).
+   lengthscale fixed (held-out residuals, as the deployment's are); with
+   ``TrainConfig.spread_fit`` = ``z2`` both are then scaled by one factor so that the held-out
+   query residuals' mean z^2 is 1 on average over 0 and 10 shots (``match_spread``).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -174,6 +177,85 @@ def calibrate_gp(model: DeepGP, residuals: list[ResidualTask], steps: int = 300,
     }
 
 
+SPREAD_SHOTS = (0, 10)  # shot counts whose held-out z^2 match_spread brings to 1 (Table I's 0 and 10)
+
+
+def held_out_z2(
+    corr: list[np.ndarray], residuals: list[np.ndarray], outputscale: float, noise: float, splits: list[list]
+) -> dict[int, float]:
+    """Mean z^2 of the query residuals per shot count, over tasks and their splits.
+
+    corr: per task (n, n) kernel correlation (unit diagonal); residuals: per task (n,);
+    splits: per task a list of (shots, support index (k,), query index (m,)).
+    z = (r_q - posterior mean) / sqrt(posterior variance + noise).
+    """
+    sums: dict[int, list[float]] = {}
+    for c, r, task_splits in zip(corr, residuals, splits, strict=True):
+        for k, s, q in task_splits:
+            rq = r[q]
+            if k == 0:
+                z2 = float(np.mean(rq * rq)) / (outputscale + noise)
+            else:
+                k_ss = outputscale * c[np.ix_(s, s)] + (noise + 1e-9) * np.eye(len(s))
+                k_qs = outputscale * c[np.ix_(q, s)]
+                chol = np.linalg.cholesky(k_ss)
+                v = np.linalg.solve(chol, k_qs.T)
+                w = np.linalg.solve(chol, r[s])
+                mean = v.T @ w
+                var = np.maximum(outputscale - (v * v).sum(axis=0), 1e-12) + noise
+                z2 = float(np.mean((rq - mean) ** 2 / var))
+            sums.setdefault(k, []).append(z2)
+    return {k: float(np.mean(v)) for k, v in sums.items()}
+
+
+def match_spread(
+    model: DeepGP, residuals: list[ResidualTask], draws: int = 4, seed: int = 0, shots: tuple = SPREAD_SHOTS
+) -> dict:
+    """Scale ``model.gp``'s outputscale and noise by one factor c so that on the held-out residual
+    tasks the query residuals' mean z^2 is 1 on geometric average over the shot counts ``shots``
+    (support drawn from the task, the rest queried, ``draws`` splits per task). Every predictive
+    variance scales by c and z^2 by 1 / c, so c = exp(mean log z^2) closes it; the posterior mean,
+    and with it the adaptation, is unchanged (scaling the two apart was tried: on held-out
+    materials it bought z^2 with a noise so large that support hardly moved the mean). Returns
+    the z^2 and parameters before and after."""
+    if not residuals:
+        raise ModelError("no held-out residual tasks to match the spread on: raise calibration_fraction")
+    gp = model.gp
+    with torch.no_grad():
+        corr = []
+        for rt in residuals:
+            z = model.kernel_head(rt.features, rt.actions)
+            corr.append((gp.kernel(z, z) / gp.outputscale).numpy())
+    rs = [rt.residual.numpy().astype(np.float64) for rt in residuals]
+    rng = np.random.default_rng(seed + 3)
+    splits = []
+    for r in rs:
+        task_splits = []
+        for _ in range(draws):
+            perm = rng.permutation(len(r))
+            for k in shots:
+                if len(r) > k + 1:
+                    task_splits.append((k, perm[:k], perm[k:]))
+        splits.append(task_splits)
+    os0, noise0 = float(gp.outputscale.detach()), float(gp.noise.detach())
+    before = held_out_z2(corr, rs, os0, noise0, splits)
+    c = math.exp(float(np.mean([math.log(v) for v in before.values()])))
+    with torch.no_grad():
+        gp.covar.outputscale = os0 * c
+        gp.likelihood.noise = noise0 * c
+    after = held_out_z2(corr, rs, os0 * c, noise0 * c, splits)
+    return {
+        "tasks": len(residuals),
+        "factor": c,
+        "before": {"outputscale": os0, "noise": noise0, "z2": {str(k): v for k, v in before.items()}},
+        "after": {
+            "outputscale": float(gp.outputscale.detach()),
+            "noise": float(gp.noise.detach()),
+            "z2": {str(k): v for k, v in after.items()},
+        },
+    }
+
+
 def new_model(arch: Architecture, scaling: InputScaling, seed: int) -> DeepGP:
     """A DeepGP with the seeded initialisation shared by every CoDeGa stage."""
     torch.manual_seed(seed)
@@ -243,6 +325,8 @@ def train_codega(
     report["kernel"] = fit_kernel(model, train_res, cfg)
     if held_out:
         report["calibration"] = calibrate_gp(model, calib_res)
+        if cfg.spread_fit == "z2":
+            report["spread"] = match_spread(model, calib_res, seed=cfg.seed)
     report["residual_tasks"] = len(train_res) + len(calib_res)
     model.eval()
     return model, report

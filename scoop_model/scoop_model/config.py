@@ -37,6 +37,7 @@ INT_RANGES = {
 CHOICES = {
     "kernel_design": ("final", "fold-average"),
     "volume_transform": VOLUME_TRANSFORMS,
+    "spread_fit": ("z2", "nlml"),
 }
 
 
@@ -72,7 +73,10 @@ class TrainConfig:
     ``fold-average`` keeps the K fold extractors in the model and deploys the average of the K
     fold kernels, each on its own fold extractor's features. ``calibration_fraction`` of the
     training terrains (ours) is held out of kernel-head training, and the GP's outputscale and
-    noise are then fitted by marginal likelihood on their residual tasks (0: no such step).
+    noise are then fitted by marginal likelihood on their residual tasks (0: no such step);
+    ``spread_fit`` ``z2`` (ours) then scales both by one factor so that the held-out query
+    residuals' mean z^2 is 1 on average over 0 and 10 shots (``codega.match_spread``; the
+    posterior mean is unchanged), ``nlml`` keeps the marginal fit.
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
     ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
     square root of the volume (``features.InputScaling``).
@@ -100,6 +104,7 @@ class TrainConfig:
     kernel_design: str = CHOICES["kernel_design"][0]
     volume_transform: str = "sqrt"  # measured on the simulator databases: scoop_model README
     calibration_fraction: float = 0.2
+    spread_fit: str = CHOICES["spread_fit"][0]
     progress: bool = True
 
     def __post_init__(self) -> None:

@@ -64,6 +64,11 @@ HYPER_PARAMETERS = {
         "CoDeGa: share of training terrains held out of kernel-head training, on whose residuals the "
         "outputscale and noise are fitted by marginal likelihood (0 = no such step)",
     ),
+    "spread_fit": (
+        str,
+        "CoDeGa: after that fit, 'z2' scales outputscale and noise by one factor so the held-out query "
+        "residuals' mean z^2 is 1 on average over 0 and 10 shots; 'nlml' keeps the marginal fit",
+    ),
 }
 
 

@@ -223,3 +223,53 @@ def test_scaling_for_standardises_the_transformed_volumes(train_tasks):
     target = np.concatenate([sc.to_target(t.volume) for t in train_tasks])
     assert sc.volume_transform == "sqrt"
     assert abs(target.mean()) < 1e-9 and target.std() == pytest.approx(1.0)
+
+
+def test_match_spread_brings_held_out_z2_to_one_and_keeps_the_posterior_mean():
+    """Residuals from a GP with outputscale 2 and noise 0.3; the model starts at 0.5 / 0.075 (the
+    right ratio, 4x too narrow): afterwards z^2 is near 1 at 0 and 10 shots, also on tasks it was
+    not fitted on, and the outputscale / noise ratio (so the posterior mean) is unchanged."""
+    torch.manual_seed(0)
+    model = DeepGP(Architecture(), InputScaling()).eval()
+    with torch.no_grad():  # scoops of a task correlate ~0.4 on average (not one shared offset)
+        model.gp.covar.base_kernel.lengthscale = 0.2 * model.gp.covar.base_kernel.lengthscale
+    truth = RBFGP()
+    truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
+    truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
+    gen = torch.Generator().manual_seed(2)
+
+    def tasks(n: int) -> list:
+        out = []
+        for i in range(n):
+            feats = torch.randn(60, 64, generator=gen).abs()
+            actions = torch.randn(60, 2, generator=gen)
+            with torch.no_grad():
+                cov = truth.train_covariance(model.kernel_head(feats, actions))
+            r = torch.linalg.cholesky(cov) @ torch.randn(60, generator=gen, dtype=torch.float64)
+            out.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r))
+        return out
+
+    fit, held = tasks(20), tasks(20)
+    model.gp.covar.outputscale, model.gp.likelihood.noise = 0.5, 0.075
+    report = codega.match_spread(model, fit)
+    assert report["before"]["z2"]["0"] > 3.0
+    assert report["factor"] == pytest.approx(4.0, rel=0.3)
+    for k in ("0", "10"):
+        assert report["after"]["z2"][k] == pytest.approx(1.0, abs=0.2)
+    after = report["after"]
+    assert after["outputscale"] / after["noise"] == pytest.approx(0.5 / 0.075)
+    with torch.no_grad():
+        corr = [
+            (model.gp.kernel(z, z) / model.gp.outputscale).numpy()
+            for z in (model.kernel_head(t.features, t.actions) for t in held)
+        ]
+    rng = np.random.default_rng(9)
+    splits = [
+        [(k, p[:k], p[k:]) for p in (rng.permutation(60) for _ in range(4)) for k in (0, 10)] for _ in held
+    ]
+    z2 = codega.held_out_z2(
+        corr, [t.residual.numpy() for t in held], float(model.gp.outputscale), float(model.gp.noise), splits
+    )
+    assert 0.7 < z2[0] < 1.4 and 0.7 < z2[10] < 1.4
+    with pytest.raises(ModelError, match="calibration_fraction"):
+        codega.match_spread(model, [])
