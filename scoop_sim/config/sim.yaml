@@ -12,6 +12,7 @@
 
 /cartesian_compliance_controller:
   ros__parameters:
+    solver.publish_state_feedback: true   # ~/current_pose (FZI's default: false)
     stiffness.trans_x: 750.0   # N/m (ScoopAction STIFFNESS_HARD; soft = 250)
     stiffness.trans_y: 750.0
     stiffness.trans_z: 750.0

@@ -16,9 +16,11 @@ and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain) and, as the UR driver d
 /io_and_status_controller/zero_ftsensor (std_srvs/Trigger: the current reading becomes zero).
 
 ``/cartesian_compliance_controller`` (the FZI controller's interface) subscribes
-~/target_frame (PoseStamped of scoop_tip in base_link), publishes ~/current_pose, and owns
-the run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The
-FZI controller publishes no wrench; the sensor's is the broadcaster's.)
+~/target_frame (PoseStamped of scoop_tip in base_link), publishes ~/current_pose only while
+``solver.publish_state_feedback`` is true (as FZI's controller does; FZI's default is false, this
+node's true, as scoop_bringup's shipped controller YAML sets it), and owns the run-time parameters
+stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The FZI controller publishes no
+wrench; the sensor's is the broadcaster's.)
 
 Physics runs at the scene's fixed step, `real_time_factor` times wall time, or slower where the
 machine cannot keep up (then /clock falls behind wall time). Bad input (NaN,
@@ -35,6 +37,7 @@ import numpy as np
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -67,6 +70,12 @@ LATCHED = QoSProfile(
 CONTROLLER_PARAMETERS = (  # the FZI cartesian_compliance_controller's names
     Param("end_effector_link", "str", "scoop_tip", "tool frame", read_only=True),
     Param("robot_base_link", "str", "base_link", "target frame", read_only=True),
+    Param(
+        "solver.publish_state_feedback",
+        "bool",
+        True,
+        "publish ~/current_pose (FZI's default is false; the arm driver needs it)",
+    ),
     *(
         Param(
             f"stiffness.{name}",
@@ -114,9 +123,13 @@ def controller_arguments(argv: list[str]) -> list[str]:
 class ComplianceControllerNode(Node):
     """The compliance controller's ROS interface on top of the simulator's impedance controller."""
 
-    def __init__(self, sim: ScoopSim, cli_args: list[str] | None = None) -> None:
+    def __init__(
+        self, sim: ScoopSim, cli_args: list[str] | None = None, context: Context | None = None
+    ) -> None:
         # its own arguments: a process-wide `-r __node:=scoop_sim` must not rename this node too
-        super().__init__("cartesian_compliance_controller", cli_args=cli_args, use_global_arguments=False)
+        super().__init__(
+            "cartesian_compliance_controller", cli_args=cli_args, use_global_arguments=False, context=context
+        )
         self.sim = sim
         self.params = Parameters(self, CONTROLLER_PARAMETERS, apply=self._on_stiffness)
         self._on_stiffness({})
@@ -173,6 +186,9 @@ class ComplianceControllerNode(Node):
             self._twist_fed = False
 
     def publish_state(self, header_base: Header) -> None:
+        """Publish the tool pose on ~/current_pose, if solver.publish_state_feedback is true."""
+        if not self.params["solver.publish_state_feedback"]:  # read every cycle, as FZI does
+            return
         T_tray_tool = self.sim.tool_pose()
         self.pose_pub.publish(conv.pose_stamped(self.T_base_tray @ T_tray_tool, header_base))
 
