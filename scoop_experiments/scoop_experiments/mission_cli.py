@@ -8,7 +8,10 @@ then saves under ``--out``: ``attempts.png`` (the attempts drawn on the terrain 
 coloured by volume, as the paper's Fig. 7), ``result.json`` and the mission's MCAP record.
 
     scoop_mission [--seed 3] [--threshold 5e-5] [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
-                  [--out runs/mission-...] [--no-graph] [--domain-id N]
+                  [--out runs/mission-...] [--no-graph] [--domain-id N] [--keep-terrain]
+
+With ``--keep-terrain`` it resets nothing and scoops the tray as it is: the real cell, where
+no /scoop_sim/reset_terrain exists (``--no-graph`` against ``scoop_launch real_cell``).
 """
 
 from __future__ import annotations
@@ -65,6 +68,29 @@ def terrain_spec(seed: int) -> dict:
 
     specs = closed_loop_terrains(0)
     return specs[seed % len(specs)]
+
+
+def prepare_terrain(args: argparse.Namespace, call) -> tuple[str, str, list[str]] | None:
+    """The tray the mission scoops: (terrain id, composition, materials); None if the reset failed.
+
+    Resets the simulator to the held-out test terrain ``args.seed`` through
+    /scoop_sim/reset_terrain, or, with ``args.keep_terrain``, leaves the tray as it is and
+    calls nothing (id and composition empty, no materials). ``call(srv_type, name, request)``
+    calls a service and returns its response.
+    """
+    if args.keep_terrain:
+        print("[mission] --keep-terrain: scooping the tray as it is (no terrain reset)")
+        return "", "", []
+    res = call(
+        ResetTerrain,
+        "/scoop_sim/reset_terrain",
+        ResetTerrain.Request(seed=args.seed, spec_yaml=yaml.safe_dump(terrain_spec(args.seed))),
+    )
+    if res.error_code != 0:
+        print(f"[mission] terrain reset failed: {res.error_msg}")
+        return None
+    print(f"[mission] terrain {res.terrain_id}: {res.composition} of {', '.join(res.materials)}")
+    return res.terrain_id, res.composition, list(res.materials)
 
 
 def draw_attempts(
@@ -142,6 +168,11 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
     ap.add_argument("--no-graph", action="store_true", help="use a graph that is already running")
+    ap.add_argument(
+        "--keep-terrain",
+        action="store_true",
+        help="reset no terrain: scoop the tray as it is (the real cell; --seed is then unused)",
+    )
     ap.add_argument(
         "--domain-id",
         type=int_in(0, MAX_DOMAIN_ID),
@@ -330,16 +361,10 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
         return future.result()
 
     try:
-        spec = terrain_spec(args.seed)
-        res = call(
-            ResetTerrain,
-            "/scoop_sim/reset_terrain",
-            ResetTerrain.Request(seed=args.seed, spec_yaml=yaml.safe_dump(spec)),
-        )
-        if res.error_code != 0:
-            print(f"[mission] terrain reset failed: {res.error_msg}")
+        terrain = prepare_terrain(args, call)
+        if terrain is None:
             return 1
-        print(f"[mission] terrain {res.terrain_id}: {res.composition} of {', '.join(res.materials)}")
+        terrain_id, composition, materials = terrain
         # The mission node calibrates the empty scoop at the measuring pose before the first scoop.
         deadline = time.monotonic() + 60.0
         while True:  # the first frames of a new terrain may take a while on a loaded machine
@@ -427,13 +452,14 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             f"{f' ({wall / r.attempts:.0f} s per attempt)' if r.attempts else ''}"
         )
         title = (
-            f"{res.composition}: {', '.join(res.materials)} | {args.policy}, B = {args.threshold * 1e6:.0f} cm$^3$ | "
+            f"{f'{composition}: ' + ', '.join(materials) if materials else 'the tray as it was'} | "
+            f"{args.policy}, B = {args.threshold * 1e6:.0f} cm$^3$ | "
             f"{'success' if r.success else MissionCode(r.error_code).name} after {r.attempts}"
         )
         if r.error_code != MissionCode.INVALID_GOAL:  # a refused goal scooped nothing to draw
             draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
         summary = {
-            "terrain": {"id": res.terrain_id, "composition": res.composition, "materials": list(res.materials)},
+            "terrain": {"id": terrain_id, "composition": composition, "materials": materials},
             "goal": {"threshold_volume": args.threshold, "budget": args.budget, "policy": args.policy},
             "result": {
                 "success": r.success, "code": MissionCode(r.error_code).name, "message": r.error_msg,

@@ -119,3 +119,34 @@ def test_a_goal_whose_answer_is_lost_is_sent_again_with_its_id(monkeypatch, caps
     assert mission_cli._send_goal(refused, object(), never, timeout=5.0) is None and refused.sent == 1
     # Never answered: None once the timeout is spent.
     assert mission_cli._send_goal(_Client([None] * 50), object(), never, timeout=0.35) is None
+
+
+def test_keep_terrain_resets_nothing_and_a_default_run_resets_the_simulator(capsys):
+    from types import SimpleNamespace
+
+    def refuse(*_a):
+        pytest.fail("--keep-terrain called a service")
+
+    kept = mission_cli.prepare_terrain(parser().parse_args(["--keep-terrain", "--no-graph"]), refuse)
+    assert kept == ("", "", []) and "as it is" in capsys.readouterr().out
+
+    calls = []
+
+    def reset(srv_type, name, request):
+        calls.append((srv_type.__name__, name, request.seed))
+        return SimpleNamespace(
+            error_code=0, error_msg="", terrain_id="t5", composition="single", materials=["Sand"]
+        )
+
+    assert mission_cli.prepare_terrain(parser().parse_args(["--seed", "5"]), reset) == (
+        "t5",
+        "single",
+        ["Sand"],
+    )
+    assert calls == [("ResetTerrain", "/scoop_sim/reset_terrain", 5)]
+
+    def fail(*_a):
+        return SimpleNamespace(error_code=1, error_msg="no such material")
+
+    assert mission_cli.prepare_terrain(parser().parse_args([]), fail) is None
+    assert "no such material" in capsys.readouterr().out
