@@ -1,0 +1,78 @@
+# Our nodes of a sampling mission on the real cell: the UR5e under Universal_Robots_ROS2_Driver
+# with FZI's cartesian_compliance_controller (ur_compliance_controller.yaml) and the RealSense
+# under realsense-ros 4.x (realsense.yaml) stand where scoop_sim stands in sim_mission.yaml.
+# Start the vendor stacks first (README, "Running on the real cell"), then `scoop_launch
+# real_cell` in the same ROS_DOMAIN_ID. No node here starts, configures or switches a vendor
+# controller.
+#
+# Every name our nodes use to reach the vendor stacks is written out below, though most equal
+# the nodes' defaults (what the simulator serves), so this file shows the whole wiring;
+# tests/test_real_cell_config.py checks it against the vendor YAML files.
+nodes:
+  - package: scoop_perception
+    executable: capture_node
+    name: scoop_capture
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - color_topic: /camera/camera/color/image_raw                    # realsense-ros: namespace camera, name camera
+        depth_topic: /camera/camera/aligned_depth_to_color/image_raw   # only with align_depth.enable
+        camera_info_topic: /camera/camera/color/camera_info
+    required: true
+  - package: scoop_perception
+    executable: patch_node
+    name: scoop_patches
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - {max_patches: 20000}
+    required: true
+  - package: scoop_perception
+    executable: volume_node
+    name: scoop_volume
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      # opening.*: the bowl interior in scoop_tip (perception's defaults, 0.10 m behind the edge);
+      # measure the real scoop and set them here
+    required: true
+  - package: scoop_model
+    executable: scoring_node
+    name: scoop_scorer
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - {num_threads: 2}          # model_path empty = scoop_model's committed default model
+    required: false               # without a model, vol-max missions still run
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
+  - package: scoop_planner
+    executable: trajectory_node
+    name: scoop_trajectory
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - {joint_states_topic: /joint_states}   # the UR driver's joint_state_broadcaster
+    required: true
+  - package: scoop_arm_driver
+    executable: arm_driver_node
+    name: scoop_arm_driver
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - use_sim_time: false                                  # wall time: the real arm has no /clock
+        controller: /cartesian_compliance_controller         # its target_frame, current_pose, set_parameters
+        base_frame: base_link                                # = the controller's robot_base_link
+        wrench_topic: /force_torque_sensor_broadcaster/wrench
+        zero_ft_service: /io_and_status_controller/zero_ftsensor
+    required: true
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
+  - package: scoop_planner
+    executable: mission_node
+    name: scoop_mission
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - package://scoop_planner/config/mission.yaml
+      - joint_states_topic: /joint_states
+        timeouts.wait_for_server: 30.0    # a respawned scorer or driver needs ~10 s to serve again
+    required: true
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
