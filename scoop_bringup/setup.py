@@ -1,3 +1,4 @@
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -11,7 +12,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*")),
+        # graph files (and the DDS profile) in config/, the vendor stacks' parameters in config/vendor/
+        ("share/" + package_name + "/config", [f for f in glob("config/*") if os.path.isfile(f)]),
+        ("share/" + package_name + "/config/vendor", glob("config/vendor/*")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],

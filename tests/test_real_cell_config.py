@@ -1,10 +1,10 @@
 """The real cell's shipped configuration agrees with the one sources it must match.
 
 scoop_bringup/config holds three files for the real cell: the FZI cartesian_compliance_controller
-parameters for the UR driver's controller_manager (ur_compliance_controller.yaml), the
-realsense-ros 4.x parameters (realsense.yaml) and the graph of our nodes (real_cell.yaml). None of
-them can be tried here without the hardware, so this test checks, without a ROS graph, every fact
-in them that has a source in this repository: the links against the cell's kinematic chain (the
+parameters for the UR driver's controller_manager (vendor/ur_compliance_controller.yaml), the
+realsense-ros 4.x parameters (vendor/realsense.yaml) and the graph of our nodes (real_cell.yaml).
+None of them can be tried here without the hardware, so this test checks, without a ROS graph,
+every fact in them that has a source in this repository: the links against the cell's kinematic chain (the
 simulator's MJCF, built from scoop_description, the only chain the repository holds until
 scoop_description has a URDF), the joints against ur5e.yaml, the stiffness against the arm
 driver's presets, the image size against cell.yaml, and the graph against scoop_launch's own
@@ -35,8 +35,8 @@ from scoop_sim.sim_node import CONTROLLER_PARAMETERS as SIM_CONTROLLER_PARAMETER
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "scoop_bringup" / "config"
-CONTROLLER_YAML = CONFIG / "ur_compliance_controller.yaml"
-REALSENSE_YAML = CONFIG / "realsense.yaml"
+CONTROLLER_YAML = CONFIG / "vendor" / "ur_compliance_controller.yaml"
+REALSENSE_YAML = CONFIG / "vendor" / "realsense.yaml"
 GRAPH_YAML = CONFIG / "real_cell.yaml"
 
 CONTROLLER = "cartesian_compliance_controller"
@@ -206,6 +206,9 @@ def test_scoop_launch_loads_the_graph():
     assert [(s.package, s.executable, s.name) for s in installed] == [
         (s.package, s.executable, s.name) for s in specs
     ]
+    share = pathlib.Path(resolve_graph("real_cell")).parent  # the vendor files installed beside it
+    for path in (CONTROLLER_YAML, REALSENSE_YAML):
+        assert (share / "vendor" / path.name).read_text() == path.read_text()
     for spec in specs:  # resolved as scoop_launch does: <prefix>/lib/<package>/<executable>
         assert executable_path(spec.package, spec.executable).is_file()
         setup = (ROOT / spec.package / "setup.py").read_text()

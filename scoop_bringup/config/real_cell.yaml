@@ -1,6 +1,7 @@
 # Our nodes of a sampling mission on the real cell: the UR5e under Universal_Robots_ROS2_Driver
-# with FZI's cartesian_compliance_controller (ur_compliance_controller.yaml) and the RealSense
-# under realsense-ros 4.x (realsense.yaml) stand where scoop_sim stands in sim_mission.yaml.
+# with FZI's cartesian_compliance_controller (vendor/ur_compliance_controller.yaml) and the
+# RealSense under realsense-ros 4.x (vendor/realsense.yaml) stand where scoop_sim stands in
+# sim_mission.yaml.
 # Start the vendor stacks first (README, "Running on the real cell"), then `scoop_launch
 # real_cell` in the same ROS_DOMAIN_ID. No node here starts, configures or switches a vendor
 # controller.
