@@ -1,18 +1,22 @@
 """Reduced-order soil model coupled to the physics at every step.
 
-Each step, given the scoop's pose, it
-1. captures the material the bowl sweeps: soil above the bowl bottom inside the bowl's
-   footprint leaves the height field and enters the scoop (not for unscoopable sheets);
-2. spills what exceeds the bowl's capacity at the lowest open rim point (rim points under
-   the pre-scoop surface are sealed by the soil);
-3. lets the soil next to the bowl slide at its angle of repose, grains that fall over the
-   walls land in the scoop (every few steps);
-4. returns the soil's resistive force on the scoop: an elasto-plastic contact whose
-   strength per direction of the tool frame comes from Reece's earth-moving equation
-   (cutting with the inner face), bearing capacity (pressing with the outer face), blade
-   friction and edge bearing (slicing along the blade), raised by grain interlocking for
-   coarse angular grains (more where the blade meets rising ground: jamming) and by the
-   hidden packing field.
+Each step, given the scoop's pose, runs these stages (SoilModel.step; the constants are
+soil_params.SoilParams):
+1. footprint: where the bowl is over the grid (bowl coordinates of the cells near it, the
+   cells above its bottom) and how deep its edge is below the ground ahead;
+2. capture: soil above the bowl bottom inside the bowl's footprint leaves the height field;
+   a share of it enters the scoop, the rest is pushed aside (not for unscoopable sheets); the
+   coarse grains in it enter or are shoved past a side wall (grain meeting);
+3. spill: what exceeds the bowl's capacity pours out at the lowest open rim point (rim points
+   under the pre-scoop surface are sealed by the soil);
+4. plough and side slide (every few steps): the soil pushed aside is put down on both flanks
+   of the blade, and the soil next to the bowl slides at its angle of repose, grains that fall
+   over the walls landing in the scoop;
+5. resistance: the soil's force on the scoop, an elasto-plastic contact whose strength per
+   direction of the tool frame comes from Reece's earth-moving equation (cutting with the
+   inner face), bearing capacity (pressing with the outer face), blade friction and edge
+   bearing (slicing along the blade), raised by grain interlocking for coarse angular grains
+   (more where the blade meets rising ground: jamming) and by the hidden packing field.
 Material put down beside the cut (pushed aside, spilled) keeps its identity: it becomes the top
 layer of the cells it lands on (Terrain.deposit); nothing that lands on a cardboard sheet
 becomes sheet.
@@ -38,10 +42,11 @@ from scoop_sim import bowl, reece
 from scoop_sim.grains import COARSE, bulk_volume
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.robot import SCOOP_WIDTH
+from scoop_sim.soil_params import SOIL_PARAMS, SoilParams
 from scoop_sim.terrain import MAX_ELEVATION, Terrain
 
-G = 9.81
 N_MAT = len(MATERIAL_NAMES)
+# per-material property tables (N_MAT,), indexed by material id (materials.py)
 _PROP = {
     k: np.array([getattr(MATERIALS[n], k) for n in MATERIAL_NAMES], dtype=float)
     for k in (
@@ -56,20 +61,7 @@ _PROP = {
     )
 }
 _TAN_REPOSE = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NAMES])
-# fraction of the material the bowl sweeps that climbs into it; the rest flows around the
-# blade and over the side walls and is left beside the cut (observed for hand scoops in dry
-# sand: roughly half of the swept volume ends up in the bowl)
-CAPTURE_EFFICIENCY = 0.55
-HEAP_FACTOR = 0.3  # heaped volume over the opening relative to a full repose-angle gable
 _SCOOPABLE = np.array([MATERIALS[n].scoopable for n in MATERIAL_NAMES])
-# stones at least half as wide as the scoop: counted whole and not held back by jamming
-_STONE = _PROP["grain_size"] >= 0.5 * SCOOP_WIDTH
-SOIL_STIFFNESS = 2.0e4  # N/m, elastic range of the soil contact before it yields (mm scale)
-SOIL_DAMPING = 30.0  # N s/m, on the elastic part
-EDGE_THICKNESS = 0.003  # m, blade edge
-SIDE_WIDTH = 0.01  # m, extra cutting width of the two side walls
-RESUME_RISE = 0.05  # m: a bowl that rose this far above the tray's walls after a scoop has left it
-RAKE_MIN = math.radians(10)  # smallest rake angle of the inner face's cutting (Reece) model
 
 
 @dataclass
@@ -86,28 +78,20 @@ class ScoopEvent:
         return float(self.material_volumes.sum())
 
 
-def _heading(R: np.ndarray) -> np.ndarray:
-    """Unit vector (2,) of the tool's x axis (the drag direction) in the tray plane."""
-    return R[:2, 0] / max(float(np.linalg.norm(R[:2, 0])), 1e-9)
-
-
-def _buried_length(d: float, pitch: float) -> float:
-    """Length (m) of the bowl in the soil at depth d (m) and pitch (rad), at most the bowl's."""
-    return min(bowl.L, d / max(math.sin(abs(pitch)), 0.3))
-
-
 @dataclass
 class SoilState:
+    """What the soil model carries from one step to the next (the terrain holds the soil itself)."""
+
     content: np.ndarray = field(default_factory=lambda: np.zeros(N_MAT))  # m^3 in the scoop
     in_scoop: bool = False
-    h_start: np.ndarray | None = None
-    anchor: np.ndarray | None = None
-    last_tip: np.ndarray | None = None
+    h_start: np.ndarray | None = None  # (ny, nx) m, the height field when this scoop began
+    anchor: np.ndarray | None = None  # (3,) m, tip position at which the soil contact is unloaded
+    last_tip: np.ndarray | None = None  # (3,) m, tip position at the previous contact step
     reached_depth: float = 0.0
     peak_force: float = 0.0
-    stall_time: float = 0.0
+    stall_time: float = 0.0  # s the blade was held at the soil's strength hardly moving
     jam_noise: float = 1.0  # hidden jamming propensity where this scoop started (terrain.jamming)
-    steps: int = 0
+    steps: int = 0  # physics steps since this scoop started
     window: tuple[slice, slice] | None = None  # grid region the scoop touched
     heap: float = 0.75  # 0..1, how well this scoop's load heaps (terrain.heap at the start)
     inflow_noise: float = 1.0  # how readily material enters this scoop (terrain.inflow at the start)
@@ -119,18 +103,283 @@ class SoilState:
     lock: float = 0.0  # largest interlocking term of this scoop so far (jammed grains stay jammed)
 
 
-class SoilModel:
-    """The soil of one terrain; call step() once per physics step with the scoop pose."""
+@dataclass(frozen=True)
+class Footprint:
+    """Where the bowl is over the grid this step (the footprint stage's result).
 
-    def __init__(self, terrain: Terrain) -> None:
+    win: the grid window (rows, columns) around the bowl; the arrays are the window's shape
+    (h, w). foot: cells whose vertical line meets the bowl's opening; zb: m, height of the bowl
+    bottom over each cell (floored at the tray floor); ztop: m, height of the wall tops over each
+    cell; below: footprint cells whose surface stands above the bowl bottom (the soil to sweep).
+    M (2, 2), det: the tool rotation's tray-plane block and its determinant (bowl coordinates);
+    heading: (2,) unit drag direction; depth: m, the edge's depth below the surface just ahead
+    (negative above it).
+    """
+
+    win: tuple[slice, slice]
+    foot: np.ndarray
+    zb: np.ndarray
+    ztop: np.ndarray
+    below: np.ndarray
+    M: np.ndarray
+    det: float
+    heading: np.ndarray
+    depth: float
+
+    @property
+    def engaged(self) -> bool:
+        """The bowl sweeps soil or its edge is below the ground ahead."""
+        return bool(self.below.any()) or self.depth > 0.0
+
+
+class SoilModel:
+    """The soil of one terrain; call step() once per physics step with the scoop pose.
+
+    params: the model's constants (default: the calibrated SOIL_PARAMS).
+    """
+
+    def __init__(self, terrain: Terrain, params: SoilParams = SOIL_PARAMS) -> None:
         self.terrain = terrain
+        self.params = params
         self.state = SoilState()
         self.events: list[ScoopEvent] = []
         t = terrain
         self._X, self._Y = np.meshgrid(t.xs, t.ys)
+        # (N_MAT,) bool, stones: grains at least stone_width_fraction of the scoop's width
+        self._stone = _PROP["grain_size"] >= params.stone_width_fraction * SCOOP_WIDTH
+
+    # ------------------------------------------------------------------ the step
+    def step(self, p: np.ndarray, R: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the soil by one physics step with the scoop tip at p (3,), rotation R (3x3).
+
+        Returns the soil's force on the scoop (3,) N in the tray frame, the load's weight
+        included, and its point of application (3,). Finished scoops are appended to `events`.
+        """
+        st = self.state
+        st.steps += 1
+        self._leave_tray(p)
+        win = self._window(p, R)
+        point = p + R @ np.array(self.params.idle_force_point)
+        fp = self._footprint(p, R, win)
+        if fp is None:  # no bowl coordinates here: out of the soil
+            return self._spill_free(p, R, point, None, win)
+        if not fp.engaged:
+            if st.in_scoop and not self._clear(p, R):
+                st.anchor = None  # in its own hole, not touching: no force, the scoop goes on
+                st.last_tip = None
+                return np.zeros(3) + self._content_weight(), point
+            return self._spill_free(p, R, point, fp.foot, fp.win)
+        if not st.in_scoop:
+            self._begin(p)
+        self._grow_window(fp.win)
+        mp, rise, lock = self._interlock(p, R, max(fp.depth, 0.0))
+        # force chains that formed once the blade met confined grains persist while the blade
+        # keeps loading them (jamming is hysteretic): the closing turn does not unjam them, so
+        # inflow follows the strongest interlocking of this scoop so far
+        st.lock = max(st.lock, lock)
+        swept = self._capture(p, fp, self._inflow())
+        self._spill_over(p, R, fp)
+        if st.steps % self.params.flank_period == 0:
+            self._plough(p, R, fp)
+            self._side_slide(fp)
+        return self._resist(p, R, dt, fp, swept, mp, rise, lock)
+
+    # ------------------------------------------------------------------ stages
+    def _leave_tray(self, p: np.ndarray) -> None:
+        """A bowl out of a scoop that rose resume_rise (m) above the tray's walls left the tray.
+
+        Reads p (3,) m and state.in_scoop; clears state.resumable (the next contact starts a
+        new scoop rather than going on with the last one).
+        """
+        st = self.state
+        if st.resumable and not st.in_scoop and p[2] > MAX_ELEVATION + self.params.resume_rise:
+            st.resumable = False  # the bowl left the tray (e.g. to the measuring pose)
+
+    def _footprint(self, p: np.ndarray, R: np.ndarray, win: tuple[slice, slice]) -> Footprint | None:
+        """Where the bowl with its tip at p (3,) m and rotation R (3x3) is over the grid window `win`.
+
+        Reads terrain.height; writes nothing. Returns None where the window is empty (the bowl
+        is beyond the grid) or the opening is edge-on from above (no bowl coordinates): then the
+        bowl counts as out of the soil.
+        """
+        P = self.params
+        t = self.terrain
+        if win[0].stop <= win[0].start or win[1].stop <= win[1].start:
+            return None
+        H = t.height[win]
+        X, Y = self._X[win], self._Y[win]
+        # bowl coordinates (a, b) on the opening plane straight above/below each cell
+        M = R[:2, :2]
+        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        if abs(det) < P.min_plane_det:
+            return None
+        dxw, dyw = X - p[0], Y - p[1]
+        a = (M[1, 1] * dxw - M[0, 1] * dyw) / det
+        b = (-M[1, 0] * dxw + M[0, 0] * dyw) / det
+        foot = (a >= -bowl.L) & (a <= 0.0) & (np.abs(b) <= bowl.W / 2)
+        zplane = p[2] + R[2, 0] * a + R[2, 1] * b
+        zb = np.maximum(zplane + bowl.bottom_z(a) * R[2, 2], 0.0)
+        ztop = zplane + bowl.WALL * R[2, 2]
+        below = foot & (H > zb + P.sweep_tolerance)
+        heading = self._heading(R)
+        ahead = p[:2] + P.depth_probe_ahead * heading
+        h_ahead = float(t.surface_height(ahead[0], ahead[1]))
+        return Footprint(win, foot, zb, ztop, below, M, det, heading, h_ahead - p[2])
+
+    def _grow_window(self, win: tuple[slice, slice]) -> None:
+        """state.window becomes the smallest grid window holding it and `win` (the region the
+        scoop touched, which settles at the scoop's end)."""
+        st = self.state
+        st.window = (
+            (
+                slice(min(st.window[0].start, win[0].start), max(st.window[0].stop, win[0].stop)),
+                slice(min(st.window[1].start, win[1].start), max(st.window[1].stop, win[1].stop)),
+            )
+            if st.window is not None
+            else win
+        )
+
+    def _inflow(self) -> np.ndarray:
+        """(N_MAT,) share of the swept soil of each material that enters the bowl.
+
+        Reads state.inflow_noise and state.lock: interlocked grains resist flowing in (that
+        share is pushed ahead of the blade), except stones, which as wide as the opening are
+        caught or pushed on their own (force chains need many grains across the opening).
+        """
+        st = self.state
+        return self.params.capture_efficiency * st.inflow_noise / np.where(self._stone, 1.0, 1.0 + st.lock)
+
+    def _capture(self, p: np.ndarray, fp: Footprint, inflow: np.ndarray) -> int:
+        """The bowl takes the soil above its bottom in its footprint.
+
+        Reads the terrain's layers at the swept cells (fp.below) and inflow (N_MAT,). Writes:
+        terrain.height of the swept cells of scoopable material down to the bowl bottom (or to
+        a sheet under a scoopable top); state.content += the swept volumes (m^3 per material)
+        x inflow and state.pushed += the rest; the grains in the swept soil (_meet_grains).
+        The swept volume leaves the height field exactly: content + pushed grow by it.
+        Returns the number of swept cells (scoopable or not: the bowl bottom cuts them).
+        """
+        t = self.terrain
+        st = self.state
+        win = fp.win
+        H = t.height[win]
+        zb = fp.zb
+        iy0, ix0 = win[0].start, win[1].start
+        cy, cx = np.nonzero(fp.below)
+        if cy.size:
+            giy, gix = cy + iy0, cx + ix0
+            zlo, zhi = zb[cy, cx], H[cy, cx]
+            zi = t.interface[giy, gix]
+            surf_mat = np.where(
+                zhi <= zi + self.params.interface_tolerance, t.lower[giy, gix], t.upper_a[giy, gix]
+            )
+            ok = _SCOOPABLE[surf_mat]
+            if ok.any():
+                # a scoopable top over an unscoopable lower layer (material lying on a sheet)
+                # is taken down to the sheet
+                zlo = np.where(_SCOOPABLE[t.lower[giy, gix]], zlo, np.maximum(zlo, zi))
+                vols = t.material_volumes(giy[ok], gix[ok], zlo[ok], zhi[ok])
+                st.content += vols * inflow
+                st.pushed += vols * (1.0 - inflow)
+                self._meet_grains(
+                    p, fp.M, fp.det, fp.heading, win, giy[ok], gix[ok], zlo[ok], zhi[ok], inflow
+                )
+                H[cy[ok], cx[ok]] = np.minimum(zlo[ok], zhi[ok])
+        return int(cy.size)
+
+    def _spill_over(self, p: np.ndarray, R: np.ndarray, fp: Footprint) -> None:
+        """Spill what the bowl at p (3,) m, R (3x3) cannot hold, buried rim points sealed by the
+        pre-scoop surface. Reads state.content; writes state.content and the terrain (_spill)."""
+        cap, rim = self.capacity(R, p, sealed=True)
+        self._spill(cap, rim, fp.foot, fp.win)
+
+    def _plough(self, p: np.ndarray, R: np.ndarray, fp: Footprint) -> None:
+        """Put the soil the blade pushed aside (state.pushed, m^3 per material) down on both flanks
+        of the blade, half each, flank_clearance beyond the side walls beside the front of the
+        bowl (p (3,) m, R (3x3)), as a plough leaves its spoil; state.pushed becomes 0."""
+        st = self.state
+        P = self.params
+        if st.pushed.sum() > 0.0:
+            heading = fp.heading
+            side = np.array([-heading[1], heading[0], 0.0]) * (bowl.W / 2 + P.flank_clearance)
+            mid = p + R @ np.array([-P.flank_back * bowl.L, 0.0, 0.0])
+            self._deposit(mid + side, 0.5 * st.pushed, fp.foot, fp.win)
+            self._deposit(mid - side, 0.5 * st.pushed, fp.foot, fp.win)
+            st.pushed[:] = 0.0
+
+    def _side_slide(self, fp: Footprint) -> None:
+        """The soil next to the bowl slides at its angle of repose; what slides onto the footprint
+        above the wall tops (fp.ztop, m) falls into the bowl.
+
+        Reads the exposed material of the footprint's cells (the ring's mix); writes
+        terrain.height in fp.win (relaxation, footprint frozen) and, of the sunk volume (m^3),
+        state.content += sunk / (1 + state.lock) and state.pushed += the rest, both split over
+        the materials by the footprint's exposed cells: content + pushed grow by what left the
+        height field.
+        """
+        t = self.terrain
+        st = self.state
+        foot, win = fp.foot, fp.win
+        ring_ids = t.surface_material(win)[0][foot]
+        sunk = t.relax(
+            iterations=self.params.side_slide_iterations, window=win, frozen=foot, sink_height=fp.ztop
+        )
+        if sunk > 0 and ring_ids.size:
+            # grains held in force chains around a jammed blade do not avalanche into the
+            # bowl: that share stays beside the cut (put down with the pushed material)
+            into = sunk / (1.0 + st.lock)
+            ids, counts = np.unique(ring_ids, return_counts=True)
+            st.content[ids] += into * counts / counts.sum()
+            st.pushed[ids] += (sunk - into) * counts / counts.sum()
+
+    def _resist(
+        self,
+        p: np.ndarray,
+        R: np.ndarray,
+        dt: float,
+        fp: Footprint,
+        swept: int,
+        mp: dict[str, float],
+        rise: float,
+        lock: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The soil's force on the bowl at p (3,) m, R (3x3) after dt (s).
+
+        Reads fp.depth (m), swept (cells swept this step), the tip's soil mp, the rise ahead (m)
+        and the interlocking term lock. Writes state.reached_depth, state.peak_force and the
+        contact's state (anchor, last_tip, stall_time; cleared where the bowl does not touch).
+        Returns the force (3,) N in the tray frame with the load's weight, and its point (3,) m:
+        the centre of the buried part of the bowl.
+        """
+        st = self.state
+        hs_tip = float(self._seal(np.array(p[0]), np.array(p[1])))
+        st.reached_depth = max(st.reached_depth, hs_tip - p[2])
+        d = max(fp.depth, 0.0)
+        pitch = math.asin(min(max(-float(R[2, 0]), -1.0), 1.0))
+        buried = self._buried_length(d, pitch)
+        point = p + R @ np.array([-0.5 * buried, 0.0, -0.5 * bowl.LIP])
+        if d > 0.0 or swept:
+            force = self._contact_force(
+                p, R, max(d, self.params.min_contact_depth), pitch, dt, mp, rise, lock
+            )
+        else:
+            force = np.zeros(3)
+            st.anchor = None
+            st.last_tip = None
+        st.peak_force = max(st.peak_force, float(np.linalg.norm(force)))
+        return force + self._content_weight(), point
 
     # ------------------------------------------------------------------ helpers
+    def _heading(self, R: np.ndarray) -> np.ndarray:
+        """Unit vector (2,) of the tool's x axis (the drag direction) in the tray plane."""
+        return R[:2, 0] / max(float(np.linalg.norm(R[:2, 0])), self.params.norm_floor)
+
+    def _buried_length(self, d: float, pitch: float) -> float:
+        """Length (m) of the bowl in the soil at depth d (m) and pitch (rad), at most the bowl's."""
+        return min(bowl.L, d / max(math.sin(abs(pitch)), self.params.min_buried_sin))
+
     def _seal(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Pre-scoop surface height (m) at tray points x, y (-inf before any scoop)."""
         hs = self.state.h_start
         if hs is None:
             return np.full(np.shape(x), -np.inf)
@@ -141,8 +390,10 @@ class SoilModel:
         finally:
             self.terrain.height = saved
 
-    def _window(self, p: np.ndarray, R: np.ndarray, margin: int = 3) -> tuple[slice, slice]:
+    def _window(self, p: np.ndarray, R: np.ndarray) -> tuple[slice, slice]:
+        """Grid window (rows, columns) around the bowl outline at p (3,) m, R (3x3), clipped to the grid."""
         t = self.terrain
+        margin = self.params.window_margin
         pts = bowl.OUTLINE @ R.T + p
         ix0 = int(np.floor((pts[:, 0].min() + t.size[0] / 2) / t.dx)) - margin
         ix1 = int(np.ceil((pts[:, 0].max() + t.size[0] / 2) / t.dx)) + margin + 1
@@ -150,7 +401,9 @@ class SoilModel:
         iy1 = int(np.ceil((pts[:, 1].max() + t.size[1] / 2) / t.dy)) + margin + 1
         return slice(max(iy0, 0), max(min(iy1, t.ny), 0)), slice(max(ix0, 0), max(min(ix1, t.nx), 0))
 
-    def _params_at(self, p: np.ndarray) -> dict[str, float]:
+    def _material_at(self, p: np.ndarray) -> dict[str, float]:
+        """The soil's properties at the grid point nearest p (3,) m: the lower layer's below the
+        interface, else the upper mixture's (fraction-weighted), and the hidden packing."""
         t = self.terrain
         iy, ix = t.index_of(p[0], p[1])
         iy, ix = int(iy), int(ix)
@@ -167,14 +420,16 @@ class SoilModel:
         return out
 
     def _deposit(self, at: np.ndarray, volumes: np.ndarray, exclude: np.ndarray | None, win) -> None:
-        """Put `volumes` (N_MAT,) m^3 of material on the cells around `at` (outside the footprint)."""
+        """Put `volumes` (N_MAT,) m^3 of material on the cells within deposit_radius of `at` (3,) m,
+        not on `exclude` (bool, the shape of grid window `win`: the bowl's footprint) where there
+        is room beside it; nothing where `at` is outside the tray (spilled over its wall)."""
         t = self.terrain
         volume = float(volumes.sum())
         if volume <= 0.0:
             return
         if abs(at[0]) > t.size[0] / 2 or abs(at[1]) > t.size[1] / 2:
             return  # spilled outside the tray
-        r = 4
+        r = self.params.deposit_radius
         cy, cx = t.index_of(at[0], at[1])
         ys = slice(max(int(cy) - r, 0), min(int(cy) + r + 1, t.ny))
         xs = slice(max(int(cx) - r, 0), min(int(cx) + r + 1, t.nx))
@@ -189,120 +444,6 @@ class SoilModel:
         if n == 0:
             return
         t.deposit((ys, xs), mask, volume / (n * t.cell_area), volumes)
-
-    # ------------------------------------------------------------------ the step
-    def step(self, p: np.ndarray, R: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Advance the soil by one physics step with the scoop tip at p (3,), rotation R (3x3).
-
-        Returns the soil's force on the scoop (3,) N in the tray frame and its point of
-        application (3,). Finished scoops are appended to `events`.
-        """
-        st = self.state
-        t = self.terrain
-        st.steps += 1
-        if st.resumable and not st.in_scoop and p[2] > MAX_ELEVATION + RESUME_RISE:
-            st.resumable = False  # the bowl left the tray (e.g. to the measuring pose)
-        win = self._window(p, R)
-        force = np.zeros(3)
-        point = p + R @ np.array([-0.06, 0.0, -0.01])
-        if win[0].stop <= win[0].start or win[1].stop <= win[1].start:
-            return self._spill_free(p, R, force, point, None, win)
-        H = t.height[win]
-        X, Y = self._X[win], self._Y[win]
-        # bowl coordinates (a, b) on the opening plane straight above/below each cell
-        M = R[:2, :2]
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-        if abs(det) < 1e-3:
-            return self._spill_free(p, R, force, point, None, win)
-        dxw, dyw = X - p[0], Y - p[1]
-        a = (M[1, 1] * dxw - M[0, 1] * dyw) / det
-        b = (-M[1, 0] * dxw + M[0, 0] * dyw) / det
-        foot = (a >= -bowl.L) & (a <= 0.0) & (np.abs(b) <= bowl.W / 2)
-        zplane = p[2] + R[2, 0] * a + R[2, 1] * b
-        zb = np.maximum(zplane + bowl.bottom_z(a) * R[2, 2], 0.0)
-        ztop = zplane + bowl.WALL * R[2, 2]
-        below = foot & (H > zb + 1e-5)
-        heading = _heading(R)
-        ahead = p[:2] + 0.01 * heading
-        h_ahead = float(t.surface_height(ahead[0], ahead[1]))
-        depth = h_ahead - p[2]
-        engaged = bool(below.any()) or depth > 0.0
-        if not engaged:
-            if st.in_scoop and not self._clear(p, R):
-                st.anchor = None  # in its own hole, not touching: no force, the scoop goes on
-                st.last_tip = None
-                return force + self._content_weight(), point
-            return self._spill_free(p, R, force, point, foot, win)
-        if not st.in_scoop:
-            self._begin(p)
-        st.window = (
-            (
-                slice(min(st.window[0].start, win[0].start), max(st.window[0].stop, win[0].stop)),
-                slice(min(st.window[1].start, win[1].start), max(st.window[1].stop, win[1].stop)),
-            )
-            if st.window is not None
-            else win
-        )
-        mp, rise, lock = self._interlock(p, R, max(depth, 0.0))
-        # 1. capture; interlocked grains resist flowing in: that share is pushed ahead of the blade.
-        # Force chains that formed once the blade met confined grains persist while the blade keeps
-        # loading them (jamming is hysteretic): the closing turn does not unjam them, so inflow
-        # follows the strongest interlocking of this scoop so far.
-        st.lock = max(st.lock, lock)
-        # per material; a stone as wide as the opening is caught or pushed on its own (force
-        # chains need many grains across the opening), so jamming does not hold it back
-        inflow = CAPTURE_EFFICIENCY * st.inflow_noise / np.where(_STONE, 1.0, 1.0 + st.lock)
-        iy0, ix0 = win[0].start, win[1].start
-        cy, cx = np.nonzero(below)
-        if cy.size:
-            giy, gix = cy + iy0, cx + ix0
-            zlo, zhi = zb[cy, cx], H[cy, cx]
-            zi = t.interface[giy, gix]
-            surf_mat = np.where(zhi <= zi + 1e-4, t.lower[giy, gix], t.upper_a[giy, gix])
-            ok = _SCOOPABLE[surf_mat]
-            if ok.any():
-                # a scoopable top over an unscoopable lower layer (material lying on a sheet)
-                # is taken down to the sheet
-                zlo = np.where(_SCOOPABLE[t.lower[giy, gix]], zlo, np.maximum(zlo, zi))
-                vols = t.material_volumes(giy[ok], gix[ok], zlo[ok], zhi[ok])
-                st.content += vols * inflow
-                st.pushed += vols * (1.0 - inflow)
-                self._meet_grains(p, M, det, heading, win, giy[ok], gix[ok], zlo[ok], zhi[ok], inflow)
-                H[cy[ok], cx[ok]] = np.minimum(zlo[ok], zhi[ok])
-        # 2. spill what the bowl cannot hold
-        cap, rim = self.capacity(R, p, sealed=True)
-        self._spill(cap, rim, foot, win)
-        # 3. grains sliding next to the bowl, over the walls into it
-        if st.pushed.sum() > 0.0 and st.steps % 4 == 0:  # left to both flanks of the blade, as by a plough
-            side = np.array([-heading[1], heading[0], 0.0]) * (bowl.W / 2 + 0.025)
-            mid = p + R @ np.array([-0.3 * bowl.L, 0.0, 0.0])
-            self._deposit(mid + side, 0.5 * st.pushed, foot, win)
-            self._deposit(mid - side, 0.5 * st.pushed, foot, win)
-            st.pushed[:] = 0.0
-        if st.steps % 4 == 0:
-            ring_ids = t.surface_material(win)[0][foot]
-            sunk = t.relax(iterations=1, window=win, frozen=foot, sink_height=ztop)
-            if sunk > 0 and ring_ids.size:
-                # grains held in force chains around a jammed blade do not avalanche into the
-                # bowl: that share stays beside the cut (put down with the pushed material)
-                into = sunk / (1.0 + st.lock)
-                ids, counts = np.unique(ring_ids, return_counts=True)
-                st.content[ids] += into * counts / counts.sum()
-                st.pushed[ids] += (sunk - into) * counts / counts.sum()
-        # 4. resistive force
-        hs_tip = float(self._seal(np.array(p[0]), np.array(p[1])))
-        st.reached_depth = max(st.reached_depth, hs_tip - p[2])
-        d = max(depth, 0.0)
-        pitch = math.asin(min(max(-float(R[2, 0]), -1.0), 1.0))
-        buried = _buried_length(d, pitch)
-        point = p + R @ np.array([-0.5 * buried, 0.0, -0.5 * bowl.LIP])
-        if d > 0.0 or cy.size:
-            force = self._contact_force(p, R, point, max(d, 0.002), pitch, dt, mp, rise, lock)
-        else:
-            st.anchor = None
-            st.last_tip = None
-        st.peak_force = max(st.peak_force, float(np.linalg.norm(force)))
-        return force + self._content_weight(), point
 
     def _meet_grains(
         self,
@@ -322,6 +463,8 @@ class SoilModel:
 
         M, det: the tool's rotation restricted to the tray plane and its determinant (bowl
         coordinates); inflow: (N_MAT,) share of the swept soil that enters, per material.
+        Writes the grains (taken, or moved grain_side_clearance past the wall), state.entered
+        (the indices that entered, appended) and state.grain_drop (p's xy and heading).
         """
         g = self.terrain.grains
         if g.n == 0:
@@ -338,7 +481,9 @@ class SoilModel:
         if out.size:
             left = np.array([-heading[1], heading[0]])
             sign = np.where(lateral[~inside] >= 0.0, 1.0, -1.0)
-            distance = bowl.W / 2 + 0.5 * g.d[out] + 0.005 - np.abs(lateral[~inside])
+            distance = (
+                bowl.W / 2 + 0.5 * g.d[out] + self.params.grain_side_clearance - np.abs(lateral[~inside])
+            )
             g.push_aside(out, sign[:, None] * left[None, :], distance, self.terrain)
 
     def _drop_back(self, idx: np.ndarray) -> None:
@@ -350,43 +495,64 @@ class SoilModel:
         at, heading = self.state.grain_drop
         g.present[idx] = True
         g.x[idx], g.y[idx] = at[0], at[1]
-        g.push_aside(idx, np.broadcast_to(heading, (idx.size, 2)), 0.5 * g.d[idx] + 0.01, self.terrain)
+        g.push_aside(
+            idx,
+            np.broadcast_to(heading, (idx.size, 2)),
+            0.5 * g.d[idx] + self.params.grain_drop_clearance,
+            self.terrain,
+        )
 
-    def _clear(self, p: np.ndarray, R: np.ndarray, margin: float = 0.005) -> bool:
+    def _clear(self, p: np.ndarray, R: np.ndarray) -> bool:
+        """Every outline point of the bowl at p (3,) m, R (3x3) stands clear_margin above the surface."""
         pts = bowl.OUTLINE @ R.T + p
-        return bool(np.all(pts[:, 2] > self.terrain.surface_height(pts[:, 0], pts[:, 1]) + margin))
+        return bool(
+            np.all(pts[:, 2] > self.terrain.surface_height(pts[:, 0], pts[:, 1]) + self.params.clear_margin)
+        )
 
     def _content_weight(self) -> np.ndarray:
-        return np.array([0.0, 0.0, -G * float(self.state.content @ _PROP["bulk_density"])])
+        """The load's weight (3,) N in the tray frame."""
+        return np.array([0.0, 0.0, -self.params.gravity * float(self.state.content @ _PROP["bulk_density"])])
 
     def _interlock(self, p: np.ndarray, R: np.ndarray, d: float) -> tuple[dict[str, float], float, float]:
         """Soil parameters at the tip, rise of the ground ahead (m) and the interlocking term.
 
         Interlocking grows with the grain size relative to the scoop opening and where the
         blade meets rising ground (the grains ahead are confined): it raises the soil's
-        strength and keeps grains from flowing into the bowl (jamming).
+        strength and keeps grains from flowing into the bowl (jamming). d: m, the blade's depth.
+        Reads the terrain and state.jam_noise; writes nothing.
         """
-        mp = self._params_at(p)
-        heading = _heading(R)
-        s = np.linspace(0.01, 0.06, 6)
+        P = self.params
+        mp = self._material_at(p)
+        heading = self._heading(R)
+        s = np.linspace(P.lookahead_start, P.lookahead_end, P.lookahead_samples)
         hz = self.terrain.surface_height(p[0] + s * heading[0], p[1] + s * heading[1])
         rise = max(0.0, float(hz.max() - hz[0]))
         grain = mp["grain_size"]
-        lock = mp["interlock"] * 10.0 * min(grain / SCOOP_WIDTH, 1.0) * (1.0 + 6.0 * rise / max(d, 0.01))
+        lock = (
+            mp["interlock"]
+            * P.interlock_gain
+            * min(grain / SCOOP_WIDTH, 1.0)
+            * (1.0 + P.jam_rise_gain * rise / max(d, P.jam_min_depth))
+        )
         return mp, rise, lock * self.state.jam_noise
 
-    def _contact_force(
+    def _strengths(
         self,
         p: np.ndarray,
         R: np.ndarray,
-        point: np.ndarray,
         d: float,
         pitch: float,
-        dt: float,
         mp: dict[str, float],
         rise: float,
         lock: float,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The soil's strength (N) against motion of the tool along +x, +y, +z and along -x, -y, -z.
+
+        d: m, blade depth; pitch: rad; mp: the tip's soil; rise: m of rising ground ahead; lock:
+        interlocking term. Reads state.content (surcharge of the load) and state.anchor (set:
+        which way the arm drives the blade); writes nothing. Returns (caps_pos (3,), caps_neg (3,)).
+        """
+        P = self.params
         st = self.state
         gamma, phi, delta, c = (
             mp["bulk_density"],
@@ -396,59 +562,81 @@ class SoilModel:
         )
         # surcharge: rising ground ahead of the blade and the material already in the bowl
         fill = float(st.content.sum()) / (bowl.W * bowl.L)
-        q = gamma * G * (0.5 * rise + fill)
-        rho = min(max(abs(pitch), RAKE_MIN), math.radians(120))
-        width = SCOOP_WIDTH + SIDE_WIDTH
+        q = gamma * P.gravity * (P.rise_surcharge * rise + fill)
+        rho = min(max(abs(pitch), P.rake_min), P.rake_max)
+        width = SCOOP_WIDTH + P.side_width
         f_free = reece.cutting_force(width, d, rho, phi, delta, gamma, c, q) * mp["packing"]
         f_cut = f_free * (1.0 + lock)
         nq, nc = reece.bearing_factors(phi)
-        bearing = (gamma * G * d * nq + c * nc) * mp["packing"]
+        bearing = (gamma * P.gravity * d * nq + c * nc) * mp["packing"]
         f_back = reece.cutting_force(
             width, min(d, bowl.LIP + bowl.WALL), math.pi / 2, phi, delta, gamma, c, 0.0
         )
-        buried = _buried_length(d, pitch)
-        if st.anchor is None:
-            st.anchor = p.copy()
+        buried = self._buried_length(d, pitch)
         # how far the arm drives the blade forward into the bank ahead (1) rather than up or
         # back out of its cut (0): the cosine between the imposed displacement and the heading
         push = p - st.anchor
-        ahead = float(push[:2] @ _heading(R)) / max(float(np.linalg.norm(push)), 1e-9)
-        into_bank = min(max(ahead / 0.3, 0.0), 1.0)
+        ahead = float(push[:2] @ self._heading(R)) / max(float(np.linalg.norm(push)), P.norm_floor)
+        into_bank = min(max(ahead / P.into_bank_span, 0.0), 1.0)
         caps_pos = np.array(  # strength against motion along +x, +y, +z of the tool
             [
-                math.tan(delta) * f_cut + SCOOP_WIDTH * EDGE_THICKNESS * bearing,
-                0.5 * f_cut,
+                math.tan(delta) * f_cut + SCOOP_WIDTH * P.edge_thickness * bearing,
+                P.lateral_share * f_cut,
                 self._inner_face_strength(f_cut, f_free, into_bank, pitch, d, buried, mp, lock),
             ]
         )
         caps_neg = np.array(  # against motion along -x, -y, -z
             [
-                f_back + 0.5 * math.tan(delta) * f_cut,
-                0.5 * f_cut,
-                0.3 * SCOOP_WIDTH * buried * bearing,
+                f_back + P.back_friction_share * math.tan(delta) * f_cut,
+                P.lateral_share * f_cut,
+                P.outer_bearing_share * SCOOP_WIDTH * buried * bearing,
             ]
         )
-        # the soil's elastic range is tracked at the blade tip (a material point of the scoop);
-        # the force acts at the centre of the buried part
-        f_loc = R.T @ (SOIL_STIFFNESS * (st.anchor - p))
+        return caps_pos, caps_neg
+
+    def _contact_force(
+        self,
+        p: np.ndarray,
+        R: np.ndarray,
+        d: float,
+        pitch: float,
+        dt: float,
+        mp: dict[str, float],
+        rise: float,
+        lock: float,
+    ) -> np.ndarray:
+        """The elasto-plastic soil contact's force (3,) N in the tray frame on the tip at p (3,) m.
+
+        The soil's elastic range is tracked at the blade tip (a material point of the scoop):
+        stiffness x (anchor - p) in the tool frame, with damping on its elastic part, clipped
+        per tool axis to the strengths (_strengths). Writes state.anchor (where the clipped force
+        would be unloaded: the soil yields), state.last_tip and state.stall_time (+dt while the
+        blade is held at the strength hardly moving).
+        """
+        P = self.params
+        st = self.state
+        if st.anchor is None:
+            st.anchor = p.copy()
+        caps_pos, caps_neg = self._strengths(p, R, d, pitch, mp, rise, lock)
+        f_loc = R.T @ (P.stiffness * (st.anchor - p))
         clipped = np.clip(f_loc, -caps_pos, caps_neg)
-        yielding = np.abs(clipped - f_loc) > 1e-9
-        st.anchor = p + R @ clipped / SOIL_STIFFNESS
+        yielding = np.abs(clipped - f_loc) > P.yield_tolerance
+        st.anchor = p + R @ clipped / P.stiffness
         if st.last_tip is not None:
             v_loc = R.T @ (p - st.last_tip) / dt
             speed = float(np.linalg.norm(v_loc))
             # the damping of the elastic range is part of the soil's resistance: together they
             # never exceed its strength (a bowl grazing a grain's top at speed is not held by
-            # 30 N s/m x its speed)
-            clipped = np.clip(clipped - np.where(yielding, 0.0, SOIL_DAMPING * v_loc), -caps_pos, caps_neg)
+            # the damping times its speed)
+            clipped = np.clip(clipped - np.where(yielding, 0.0, P.damping * v_loc), -caps_pos, caps_neg)
             # a blade held at its full strength but hardly moving is stalled (jamming)
-            if yielding.any() and speed < 0.01 and float(np.linalg.norm(clipped)) > 5.0:
+            if yielding.any() and speed < P.stall_speed and float(np.linalg.norm(clipped)) > P.stall_force:
                 st.stall_time += dt
         st.last_tip = p.copy()
         return R @ clipped
 
-    @staticmethod
     def _inner_face_strength(
+        self,
         f_cut: float,
         f_free: float,
         into_bank: float,
@@ -461,7 +649,7 @@ class SoilModel:
         """Strength (N) against motion along the opening's normal (+z of the tool).
 
         The inner face cuts only soil it faces. Soil above the bowl's footprint has been
-        taken (capture, step 1 of the step), so what it can meet is the bank ahead of the
+        taken (the capture stage), so what it can meet is the bank ahead of the
         cutting edge, and only while the opening faces forward (a pitch of at least the
         cutting model's smallest rake angle) and the arm drives the blade into that bank
         (``into_bank`` 1; e.g. the closing turn, whose edge moves forward and up): then it
@@ -474,17 +662,18 @@ class SoilModel:
         from them: a jammed scoop that the arm lifts out is not held. Between the regimes the
         strengths blend.
         """
+        P = self.params
         gamma, phi, delta, c = (
             mp["bulk_density"],
             mp["friction_angle"],
             mp["wall_friction_angle"],
             mp["cohesion"],
         )
-        k0 = 1.0 - math.sin(phi)
+        k0 = 1.0 - math.sin(phi)  # Jaky's earth pressure at rest
         area = (SCOOP_WIDTH + 2.0 * buried) * d  # the edge and the two side walls in the soil
-        normal = (k0 * 0.5 * G * gamma * d + c) * area
+        normal = (k0 * 0.5 * P.gravity * gamma * d + c) * area  # mean pressure over the depth
         slide = min(math.tan(delta) * normal * (1.0 + lock) * mp["packing"], f_free)
-        facing = min(max(math.sin(pitch) / math.sin(RAKE_MIN), 0.0), 1.0) * into_bank
+        facing = min(max(math.sin(pitch) / math.sin(P.rake_min), 0.0), 1.0) * into_bank
         return facing * f_cut + (1.0 - facing) * slide
 
     def capacity(self, R: np.ndarray, p: np.ndarray, sealed: bool = False) -> tuple[float, np.ndarray]:
@@ -498,16 +687,20 @@ class SoilModel:
         total = float(content.sum())
         if total > 0.0:
             tan_r = float(content @ _TAN_REPOSE) / total
-            cap += HEAP_FACTOR * bowl.W * bowl.L * min(bowl.W, bowl.L) / 2 * tan_r * self.state.heap
+            cap += (
+                self.params.heap_factor * bowl.W * bowl.L * min(bowl.W, bowl.L) / 2 * tan_r * self.state.heap
+            )
         return cap, rim
 
     def _spill(self, cap: float, rim: np.ndarray, foot: np.ndarray | None, win) -> None:
         """Pour what exceeds `cap` (m^3) out at `rim` (3,). Stones (half the opening or wider) are
-        held whole between the walls and do not pour out: the rest of the load does."""
+        held whole between the walls and do not pour out: the rest of the load does, each
+        material in proportion to its share of it. Writes state.content and the terrain
+        (_deposit; foot, win as there)."""
         st = self.state
         total = float(st.content.sum())
-        if total > cap + 1e-9:
-            loose = np.where(_STONE, 0.0, st.content)
+        if total > cap + self.params.spill_tolerance:
+            loose = np.where(self._stone, 0.0, st.content)
             n = float(loose.sum())
             if n <= 0.0:
                 return
@@ -515,8 +708,13 @@ class SoilModel:
             st.content -= excess
             self._deposit(rim, excess, foot, win)
 
-    def _spill_free(self, p, R, force, point, foot, win) -> tuple[np.ndarray, np.ndarray]:
-        """The bowl is out of the soil: end the scoop if one was going on; spill above capacity."""
+    def _spill_free(
+        self, p: np.ndarray, R: np.ndarray, point: np.ndarray, foot: np.ndarray | None, win
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The bowl is out of the soil: end the scoop if one was going on; spill above capacity.
+
+        Returns no soil force, only the load's weight (3,) N, at `point` (3,) m.
+        """
         st = self.state
         if st.in_scoop:
             self._end()
@@ -525,7 +723,7 @@ class SoilModel:
             self._spill(cap, rim, foot, win)
         st.anchor = None
         st.last_tip = None
-        return force + self._content_weight(), point
+        return np.zeros(3) + self._content_weight(), point
 
     def finish(self) -> None:
         """End the scoop in progress, if any (the caller knows the scoop is out of the soil)."""
@@ -542,7 +740,7 @@ class SoilModel:
         """The blade meets the soil with its tip at p (3,).
 
         Right after a scoop ended (the bowl came clear of the surface but has not left the tray,
-        RESUME_RISE above its walls, since, nor was a new scoop announced) this is the same scoop
+        resume_rise above its walls, since, nor was a new scoop announced) this is the same scoop
         going on: its load, grains and records are kept. Otherwise a new scoop starts: the previous
         sample was delivered, and the hidden fields are read where this one starts.
         """
@@ -570,14 +768,33 @@ class SoilModel:
         st.steps = 0  # the stages that run every few steps count from the scoop's own start
 
     def _end(self) -> None:
+        """The bowl left the soil: count the grains, press the load, let the soil settle, record."""
         st = self.state
         st.in_scoop = False
         st.resumable = True
+        self._count_grains()
+        self._press()
+        self._settle()
+        self.events.append(
+            ScoopEvent(
+                st.content.copy(),
+                float(max(st.reached_depth, 0.0)),
+                st.peak_force,
+                st.stall_time > self.params.jam_time,
+            )
+        )
+
+    def _count_grains(self) -> None:
+        """Coarse materials: the bowl holds the whole grains that entered it.
+
+        In the order they entered, as far as its load of that material (after spills) reaches:
+        a last grain counts if at least grain_keep_fraction of it is in the load; a stone counts
+        whole if any of its material is left in the bowl. Writes state.content of the coarse
+        materials (m^3: the kept grains' bulk volume, at most the bowl's), state.entered (the
+        kept grains) and the grains not kept (back in front of the blade, _drop_back).
+        """
+        st = self.state
         content = st.content
-        # coarse materials: the bowl holds the whole grains that entered it, in the order they
-        # entered, as far as its load of that material (after spills) reaches: a last grain
-        # counts if at least half of it is in the load; a stone (half the opening or wider)
-        # counts whole if any of its material is left in the bowl
         entered = np.concatenate(st.entered) if st.entered else np.zeros(0, dtype=int)
         grains = self.terrain.grains
         held: list[np.ndarray] = []
@@ -590,7 +807,7 @@ class SoilModel:
             kept = 0.0
             n_kept = 0
             for v in vg:
-                if left <= 0.0 or (not _STONE[mid] and left < 0.5 * v):
+                if left <= 0.0 or (not self._stone[mid] and left < self.params.grain_keep_fraction * v):
                     break
                 left -= v
                 kept += v
@@ -599,19 +816,25 @@ class SoilModel:
             self._drop_back(mine[n_kept:])
             held.append(mine[:n_kept])
         st.entered = held  # a scoop that goes on counts these again with what it takes next
-        # compressible material is pressed by the blade (harder for larger forces)
-        press = 0.5 * min(1.0, st.peak_force / 20.0)
-        content *= 1.0 - _PROP["compressibility"] * press
-        if st.window is not None:  # the disturbed region and its surroundings settle
+
+    def _press(self) -> None:
+        """Compressible material is pressed by the blade, harder for larger forces: state.content
+        (m^3 per material) shrinks by compressibility x press_max x min(1, peak force / press_force)."""
+        P = self.params
+        press = P.press_max * min(1.0, self.state.peak_force / P.press_force)
+        self.state.content *= 1.0 - _PROP["compressibility"] * press
+
+    def _settle(self) -> None:
+        """The region the scoop touched (state.window) and settle_margin cells around it relax
+        (terrain.height; mass conserved), and the grains left hanging there drop onto the surface."""
+        st = self.state
+        if st.window is not None:
             t = self.terrain
-            m = 12
+            m = self.params.settle_margin
             w = st.window
             region = (
                 slice(max(w[0].start - m, 0), min(w[0].stop + m, t.ny)),
                 slice(max(w[1].start - m, 0), min(w[1].stop + m, t.nx)),
             )
-            t.relax(iterations=60, window=region)
+            t.relax(iterations=self.params.settle_iterations, window=region)
             t.grains.settle(t.height, region)
-        self.events.append(
-            ScoopEvent(content.copy(), float(max(st.reached_depth, 0.0)), st.peak_force, st.stall_time > 0.2)
-        )

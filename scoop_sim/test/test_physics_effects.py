@@ -11,7 +11,7 @@ import pytest
 from scoop_planner.scoop_motion import execute_action
 from scoop_sim import bowl
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
-from scoop_sim.soil import HEAP_FACTOR
+from scoop_sim.soil_params import SOIL_PARAMS
 
 pytestmark = pytest.mark.slow
 SEEDS = (0, 1, 2)
@@ -20,9 +20,9 @@ RAMP = {  # rises along +x by 0.12 m over 0.24 m (~27 deg)
     "features": [{"kind": "slope", "x": 0.0, "y": 0.0, "height": 0.12, "width": 0.24, "angle": 0.0}],
     "base_height": 0.06,
 }
-MAX_HELD = bowl.LEVEL_CAPACITY + HEAP_FACTOR * bowl.W * bowl.L * min(bowl.W, bowl.L) / 2 * math.tan(
-    math.radians(50)
-)
+MAX_HELD = bowl.LEVEL_CAPACITY + SOIL_PARAMS.heap_factor * bowl.W * bowl.L * min(
+    bowl.W, bowl.L
+) / 2 * math.tan(math.radians(50))
 
 
 def scoops(sim, spec, yaw, depth, stiffness, x=0.0, y=0.0):
