@@ -39,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -543,7 +544,12 @@ def _patches(
                 f"cannot make patches for {bad}: {exc}", [(int(rows.row[m]), str(exc)) for m in members]
             ) from exc
     if cache:
-        tmp = cache_file.with_suffix(".tmp.npz")
-        np.savez(tmp, patches=out)
-        os.replace(tmp, cache_file)
+        # one temporary file per writer: trainings started together on one database each write
+        # the same cache, and the last rename wins with identical content
+        tmp = cache_file.with_name(f"{cache_file.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.npz")
+        try:
+            np.savez(tmp, patches=out)
+            os.replace(tmp, cache_file)
+        finally:
+            tmp.unlink(missing_ok=True)
     return out

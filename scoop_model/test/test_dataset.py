@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pyarrow as pa
@@ -131,3 +132,15 @@ def test_missing_columns_and_undecodable_images(tmp_path, rows):
     path = write_table(broken, tmp_path / "broken.parquet", file_metadata(None, None, yaw_frame="image"))
     with pytest.raises(DatasetError, match="cannot make patches for row 0"):
         load_tasks(path, synthetic.SPEC, cache=False)
+
+
+def test_trainings_started_together_share_the_patch_cache(tmp_path, rows):
+    """Loads of one database at once (parallel trainings) all get their tasks and leave one cache
+    file; before, one renamed the other's temporary file away and died."""
+    path = write_table(rows, tmp_path / "db.parquet", file_metadata(None, None, yaw_frame="image"))
+    with ThreadPoolExecutor(8) as pool:
+        loaded = list(pool.map(lambda _: load_tasks(path, synthetic.SPEC, progress=False), range(8)))
+    for tasks in loaded[1:]:
+        np.testing.assert_array_equal(tasks[0].patches, loaded[0][0].patches)
+    assert len(list(tmp_path.glob(".patches-*.npz"))) == 1
+    assert not list(tmp_path.glob("*.tmp.npz"))
