@@ -243,7 +243,7 @@ def match_spread(
     with torch.no_grad():
         gp.covar.outputscale = os0 * c
         gp.likelihood.noise = noise0 * c
-    after = held_out_z2(corr, rs, os0 * c, noise0 * c, splits)
+    after = {k: v / c for k, v in before.items()}  # every variance scaled by c: z^2 by 1 / c
     return {
         "tasks": len(residuals),
         "factor": c,
