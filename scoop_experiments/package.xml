@@ -7,6 +7,7 @@
   <maintainer email="scoop@example.com">scoop developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>scoop_sim</exec_depend>

@@ -47,6 +47,7 @@ import numpy as np
 
 from scoop_experiments.sim_ports import SimPorts
 from scoop_experiments.terrains import closed_loop_terrains
+from scoop_experiments.threshold import threshold_for
 from scoop_model.cli_args import int_in
 from scoop_model.model_io import load_model
 from scoop_model.scoring import Scorer
@@ -55,7 +56,6 @@ from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 from scoop_planner.action_grid import deployment_grid
 from scoop_planner.decision import POLICIES
 from scoop_planner.mission import Mission, validate_goal
-from scoop_planner.scoop_motion import execute_action
 from scoop_sim.sim import ScoopSim
 
 PAPER_TABLE_III = {  # physical deployment, 15 terrains x 3 trials, budget 20
@@ -88,20 +88,6 @@ class Trial:
     best_volume: float
     code: str
     wall_s: float
-
-
-def threshold_for(sim, spec: dict, seed: int, grid, samples: int, rng: np.random.Generator) -> float:
-    """B: the ceil(samples / 20)-th largest volume of ``samples`` random grid scoops (5th of 100)."""
-    sim.reset(seed, spec)
-    volumes = []
-    for index in rng.choice(len(grid), size=samples, replace=False):
-        x, y, yaw, depth, stiffness = grid.action(int(index))
-        try:
-            volumes.append(execute_action(sim, x, y, yaw, depth, stiffness).volume)
-        except Exception:
-            continue
-    k = max(1, math.ceil(len(volumes) / 20))
-    return float(np.sort(volumes)[-k]) if volumes else float("nan")
 
 
 def load_scorer(model_path: str, greedy_model_path: str):

@@ -1,13 +1,18 @@
 """``scoop_mission``: run one sampling mission on the simulated graph and show what it did.
 
 Starts the graph (default: scoop_bringup's ``sim_mission.yaml``) in an isolated ROS domain,
-generates a novel test terrain (one of the held-out plans, every one with a novel material),
-sends one CollectSample goal, prints each attempt as it is
-published on /scoop/outcomes (action, predicted mean +- std, measured volume) and the result,
-then saves under ``--out``: ``attempts.png`` (the attempts drawn on the terrain image, arrows
-coloured by volume, as the paper's Fig. 7), ``result.json`` and the mission's MCAP record.
+makes the terrain (default: one of the two terrains of the paper's Fig. 7, where the model's
+first guess is wrong and a few scoops tell; ``--terrain test`` takes the held-out test terrain
+``--seed``), sets B by the paper's rule (the 5th largest of 100 random scoops on that terrain,
+computed once with the simulator and cached) unless ``--threshold`` gives it, sends one
+CollectSample goal, prints each attempt as it is published on /scoop/outcomes (action,
+predicted mean +- std, measured volume, and how the belief at the previous attempt's action and
+its runner-up moved) and the result, then saves under ``--out``: ``attempts.png`` (as the
+paper's Fig. 7: the attempts drawn on the terrain image, arrows coloured by volume, beside the
+predicted and measured volume of each attempt), ``result.json`` and the mission's MCAP record.
 
-    scoop_mission [--seed 3] [--threshold 5e-5] [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
+    scoop_mission [--terrain peanuts-slate-shredded|gravel-cardboard|test] [--seed 3] [--threshold B]
+                  [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
                   [--out runs/mission-...] [--no-graph] [--domain-id N] [--keep-terrain]
 
 With ``--keep-terrain`` it resets nothing and scoops the tray as it is: the real cell, where
@@ -32,7 +37,7 @@ from action_msgs.msg import GoalStatus
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
-from scoop_experiments.terrains import closed_loop_terrains
+from scoop_experiments.terrains import DEFAULT_MISSION_TERRAIN, TERRAIN_CHOICES, mission_terrain
 from scoop_model.cli_args import finite_or_none, float_in, int_in
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
@@ -45,7 +50,7 @@ from scoop_planner.errors import PlannerError
 from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
 from scoop_planner.mission_record import new_mission_id, validate_mission_id
 
-DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
+DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3): B with --keep-terrain (a real tray: no simulator to set it)
 CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's result ...
 STOP_GRAPH_S = 3.0  # ... then this long for the graph's nodes to end on SIGINT (then SIGTERM/SIGKILL)
 SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node died
@@ -63,11 +68,34 @@ def default_model_exists() -> bool:
     return all(p.is_file() for p in model_paths(default_model_path()))
 
 
-def terrain_spec(seed: int) -> dict:
-    """The held-out test terrain ``seed`` (mod 15) as a ResetTerrain spec."""
+def mission_threshold(args: argparse.Namespace) -> float | None:
+    """B (m^3): ``--threshold``, else by the paper's rule on the mission's terrain (cached);
+    DEFAULT_THRESHOLD with ``--keep-terrain``; None (and a printed reason) if the terrain
+    holds no scoopable volume."""
+    if args.threshold is not None:
+        return args.threshold
+    if args.keep_terrain:
+        print(f"[mission] --keep-terrain without --threshold: B = {DEFAULT_THRESHOLD * 1e6:.0f} cm^3")
+        return DEFAULT_THRESHOLD
+    from scoop_experiments.threshold import cached_threshold
+    from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 
-    specs = closed_loop_terrains(0)
-    return specs[seed % len(specs)]
+    k = math.ceil(args.b_samples / 20)
+    t0 = time.monotonic()
+    b, cached = cached_threshold(mission_terrain(args.terrain, args.seed), args.seed, args.b_samples)
+    how = "cached" if cached else f"{time.monotonic() - t0:.0f} s"
+    if not b >= MIN_SCOOPABLE_B:
+        print(
+            f"[mission] terrain {args.terrain} seed {args.seed}: the {k}th largest of {args.b_samples} random "
+            f"scoops is {b * 1e6:.1f} cm^3, below {MIN_SCOOPABLE_B * 1e6:.0f} cm^3: nothing to collect; "
+            "give --threshold or another --seed"
+        )
+        return None
+    print(
+        f"[mission] B = {b * 1e6:.1f} cm^3: the {k}th largest of {args.b_samples} random scoops on this "
+        f"terrain ({how})"
+    )
+    return b
 
 
 def prepare_terrain(args: argparse.Namespace, call) -> tuple[str, str, list[str]] | None:
@@ -84,7 +112,9 @@ def prepare_terrain(args: argparse.Namespace, call) -> tuple[str, str, list[str]
     res = call(
         ResetTerrain,
         "/scoop_sim/reset_terrain",
-        ResetTerrain.Request(seed=args.seed, spec_yaml=yaml.safe_dump(terrain_spec(args.seed))),
+        ResetTerrain.Request(
+            seed=args.seed, spec_yaml=yaml.safe_dump(mission_terrain(args.terrain, args.seed))
+        ),
     )
     if res.error_code != 0:
         print(f"[mission] terrain reset failed: {res.error_msg}")
@@ -94,16 +124,24 @@ def prepare_terrain(args: argparse.Namespace, call) -> tuple[str, str, list[str]
 
 
 def draw_attempts(
-    rgb: np.ndarray, K: np.ndarray, T: np.ndarray, outcomes: list, path: Path, title: str
+    rgb: np.ndarray,
+    K: np.ndarray,
+    T: np.ndarray,
+    outcomes: list,
+    path: Path,
+    title: str,
+    threshold: float | None = None,
 ) -> None:
-    """Save the terrain image with one arrow per attempt (start -> end of the drag), coloured by volume."""
+    """Save the paper's Fig. 7 for one mission: the terrain image with one arrow per attempt
+    (start -> end of the drag, coloured by volume) and, beside it, each attempt's predicted
+    mean +- 2 std against its measured volume and B."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib import cm, colors
 
-    fig, ax = plt.subplots(figsize=(8, 6.2))
+    fig, (ax, ax_v) = plt.subplots(1, 2, figsize=(13, 5.6), gridspec_kw={"width_ratios": [1.45, 1]})
     ax.imshow(rgb)
     vols = np.array([o.volume for o in outcomes]) * 1e6
     norm = colors.Normalize(vmin=0.0, vmax=max(float(vols.max()) if vols.size else 0.0, 1.0))  # cm^3
@@ -133,11 +171,52 @@ def draw_attempts(
         bbox={"facecolor": "black", "alpha": 0.5, "pad": 2, "edgecolor": "none"},
     )  # fmt: skip
     fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="scooped volume (cm$^3$)")
-    ax.set_title(title, fontsize=9)
     ax.set_axis_off()
+    n = np.array([o.attempt for o in outcomes])
+    mean = np.array([o.predicted_mean for o in outcomes]) * 1e6
+    std = np.array([o.predicted_std for o in outcomes]) * 1e6
+    has_model = np.isfinite(mean) & (std > 0)
+    if has_model.any():
+        ax_v.errorbar(
+            n[has_model], mean[has_model], yerr=2 * std[has_model], fmt="o", color="tab:blue",
+            capsize=3, label="predicted mean $\\pm$ 2 std (before the scoop)",
+        )  # fmt: skip
+    ax_v.scatter(
+        n, vols, c=[cmap(norm(v)) for v in vols], edgecolors="black", zorder=3, s=60, label="measured"
+    )
+    if threshold is not None:
+        ax_v.axhline(threshold * 1e6, color="tab:red", ls="--", label=f"B = {threshold * 1e6:.1f} cm$^3$")
+    ax_v.set_xlabel("attempt")
+    ax_v.set_ylabel("volume (cm$^3$)")
+    ax_v.set_xticks(n if n.size <= 20 else n[:: int(np.ceil(n.size / 20))])
+    ax_v.grid(alpha=0.3)
+    ax_v.legend(fontsize=8, loc="upper left")
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _mean_std(mean: float, std: float) -> str:
+    return f"{mean * 1e6:.1f} +- {std * 1e6:.1f}"
+
+
+def format_belief(o, previous) -> str:
+    """How the belief moved from the previous attempt's decision to this one ('' if it has no model).
+
+    ``previous``: the previous attempt's outcome (its means before), or None."""
+    if previous is None or not (o.previous_std > 0 and previous.predicted_std > 0):
+        return ""
+    line = (
+        f"  belief after attempt {previous.attempt} ({previous.volume * 1e6:.1f} cm^3): its action "
+        f"{_mean_std(previous.predicted_mean, previous.predicted_std)} -> {_mean_std(o.previous_mean, o.previous_std)}"
+    )
+    if previous.runner_up_std > 0 and o.previous_runner_up_std > 0:
+        line += (
+            f"; its next best {_mean_std(previous.runner_up_mean, previous.runner_up_std)} -> "
+            f"{_mean_std(o.previous_runner_up_mean, o.previous_runner_up_std)}"
+        )
+    return line + " cm^3"
 
 
 def format_attempt(o) -> str:
@@ -181,13 +260,29 @@ def parser() -> argparse.ArgumentParser:
         "as scoop_launch)",
     )
     ap.add_argument(
-        "--seed", type=int_in(0, 2**32 - 1), default=3, help="terrain seed; picks one of the 15 test terrains"
+        "--terrain",
+        default=DEFAULT_MISSION_TERRAIN,
+        choices=TERRAIN_CHOICES,
+        help="a terrain of the paper's Fig. 7, or 'test': the held-out test terrain --seed (mod 15)",
+    )
+    ap.add_argument(
+        "--seed",
+        type=int_in(0, 2**32 - 1),
+        default=3,
+        help="terrain seed (topography, grains; with --terrain test also which of the 15)",
     )
     ap.add_argument(
         "--threshold",
         type=float_in(0.0, MAX_THRESHOLD_VOLUME, low_open=True),
-        default=DEFAULT_THRESHOLD,
-        help=f"required volume B, m^3, in (0, {MAX_THRESHOLD_VOLUME:g}]",
+        default=None,
+        help=f"required volume B, m^3, in (0, {MAX_THRESHOLD_VOLUME:g}]; default: the paper's rule "
+        "(5th largest of --b-samples random scoops on the terrain, computed once and cached)",
+    )
+    ap.add_argument(
+        "--b-samples",
+        type=int_in(20, 2000),
+        default=100,
+        help="random scoops of the paper's rule for B (the ceil(n/20)-th largest), 20..2000",
     )
     ap.add_argument(
         "--budget", type=int_in(0, 2**16 - 1), default=20, help="attempt budget, 0..65535 (0 = 20)"
@@ -250,6 +345,10 @@ def main(argv: list[str] | None = None) -> int:
         args.policy = "codega-ucb" if default_model_exists() else "vol-max"
         if args.policy == "vol-max":
             print("[mission] scoop_model has no default model yet: running the vol-max policy")
+    threshold = mission_threshold(args)
+    if threshold is None:
+        return 1
+    args.threshold = threshold
 
     supervisor = None
     if not args.no_graph:
@@ -378,6 +477,7 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
         rgb, K, T = first.rgb, first.K, first.T_tray_camera
 
         printed: set[tuple[int, int, float]] = set()
+        seen: dict[int, ScoopOutcome] = {}  # attempt -> outcome, for how the belief moved
         lock = threading.Lock()
 
         def on_outcome(msg: ScoopOutcome) -> None:
@@ -386,7 +486,9 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
                 if key in printed:
                     return
                 printed.add(key)
-                print(format_attempt(msg), flush=True)
+                seen[int(msg.attempt)] = msg
+                belief = format_belief(msg, seen.get(int(msg.attempt) - 1))
+                print(format_attempt(msg) + (f"\n{belief}" if belief else ""), flush=True)
 
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
@@ -457,9 +559,12 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             f"{'success' if r.success else MissionCode(r.error_code).name} after {r.attempts}"
         )
         if r.error_code != MissionCode.INVALID_GOAL:  # a refused goal scooped nothing to draw
-            draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title)
+            draw_attempts(rgb, K, T, list(r.outcomes), out / "attempts.png", title, args.threshold)
         summary = {
-            "terrain": {"id": terrain_id, "composition": composition, "materials": materials},
+            "terrain": {
+                "id": terrain_id, "name": "" if args.keep_terrain else args.terrain, "seed": args.seed,
+                "composition": composition, "materials": materials,
+            },
             "goal": {"threshold_volume": args.threshold, "budget": args.budget, "policy": args.policy},
             "result": {
                 "success": r.success, "code": MissionCode(r.error_code).name, "message": r.error_msg,
@@ -469,7 +574,9 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             "outcomes": [
                 {"attempt": o.attempt, "x": o.action.x, "y": o.action.y, "yaw": o.action.yaw,
                  "depth": o.action.depth, "stiffness": o.action.stiffness, "predicted_mean": o.predicted_mean,
-                 "predicted_std": o.predicted_std, "volume": o.volume, "error_code": o.error_code}
+                 "predicted_std": o.predicted_std, "volume": o.volume, "error_code": o.error_code,
+                 "runner_up_mean": o.runner_up_mean, "runner_up_std": o.runner_up_std,
+                 "previous_mean": o.previous_mean, "previous_std": o.previous_std}
                 for o in r.outcomes
             ],
         }  # fmt: skip

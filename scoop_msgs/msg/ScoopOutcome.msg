@@ -22,3 +22,13 @@ float64 threshold_volume     # m^3, the mission's required volume B
 bool reached_threshold       # volume >= threshold_volume
 uint16 error_code            # one of the constants above
 string error_msg             # empty on SUCCESS, otherwise a sentence saying what went wrong
+
+# How the planner's belief moves (model policies; NaN for vol-max and random).
+ScoopAction runner_up              # the next action ranked below this one, at another start
+float64 runner_up_mean             # m^3, its posterior mean at this decision
+float64 runner_up_std              # m^3
+float64 previous_mean              # m^3, posterior mean at the previous attempt's action, at this
+                                   # decision (after that attempt's outcome; NaN on the first)
+float64 previous_std               # m^3
+float64 previous_runner_up_mean    # m^3, the same at the previous attempt's runner_up
+float64 previous_runner_up_std     # m^3

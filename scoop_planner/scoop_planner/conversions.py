@@ -35,6 +35,17 @@ def action_from_msg(msg: ScoopAction) -> Action:
     return Action(float(msg.x), float(msg.y), float(msg.yaw), float(msg.depth), int(msg.stiffness))
 
 
+# Attempt / ScoopOutcome fields of how the belief moved (NaN where a policy has no model).
+BELIEF_FIELDS = (
+    "runner_up_mean",
+    "runner_up_std",
+    "previous_mean",
+    "previous_std",
+    "previous_runner_up_mean",
+    "previous_runner_up_std",
+)
+
+
 def attempt_to_outcome(attempt: Attempt, mission_id: str) -> ScoopOutcome:
     """The ScoopOutcome message of one attempt (header frame ``tray``, stamp = measurement time)."""
     msg = ScoopOutcome()
@@ -56,6 +67,10 @@ def attempt_to_outcome(attempt: Attempt, mission_id: str) -> ScoopOutcome:
     msg.reached_threshold = bool(attempt.reached_threshold)
     msg.error_code = int(attempt.error_code)
     msg.error_msg = attempt.error_msg
+    if attempt.runner_up is not None:
+        msg.runner_up = action_to_msg(attempt.runner_up)
+    for name in BELIEF_FIELDS:
+        setattr(msg, name, float(getattr(attempt, name)))
     return msg
 
 
@@ -77,6 +92,8 @@ def attempt_from_outcome(msg: ScoopOutcome) -> Attempt:
         error_code=OutcomeCode(int(msg.error_code)),
         error_msg=msg.error_msg,
         stamp_ns=int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
+        runner_up=action_from_msg(msg.runner_up) if msg.runner_up_std > 0 else None,  # std 0: not recorded
+        **{name: float(getattr(msg, name)) for name in BELIEF_FIELDS},
     )
 
 

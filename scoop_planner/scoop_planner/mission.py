@@ -182,6 +182,17 @@ class Attempt:
     error_msg: str = ""
     stamp_ns: int = 0
     timings: dict[str, float] = field(default_factory=dict)
+    # How the belief moves (model policies; NaN / None otherwise). runner_up: the next action
+    # ranked below this one at another start, with its mean / std at this decision; previous_*:
+    # at this decision (after the previous attempt's outcome), the mean / std at the previous
+    # attempt's action and at its runner-up, which the previous outcome holds from before.
+    runner_up: Action | None = None
+    runner_up_mean: float = math.nan
+    runner_up_std: float = math.nan
+    previous_mean: float = math.nan
+    previous_std: float = math.nan
+    previous_runner_up_mean: float = math.nan
+    previous_runner_up_std: float = math.nan
 
     @property
     def uses_budget(self) -> bool:
@@ -353,6 +364,8 @@ class Mission:
         self.clock = clock
         self.calibrate = calibrate
         self.rng = rng if rng is not None else np.random.default_rng(_id_seed(goal.mission_id))
+        # grid indices (chosen, runner-up) of the last decision, to report how its belief moved
+        self._last_decision: tuple[int, int] | None = None
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -492,6 +505,8 @@ class Mission:
         if plan is None:  # report the best-ranked action
             index, rank = ranking.best(0), 0
         outcome = self._outcome(n, observation, ranking, index, rank, surface, timings)
+        if self.spec.uses_model:
+            self._belief(outcome, ranking, index, rank)
         if plan is None:
             counts = {c: failures.count(c) for c in sorted(set(failures))}
             outcome.error_code = OutcomeCode.PLANNING_FAILED
@@ -580,6 +595,27 @@ class Mission:
             error_code=OutcomeCode.SUCCESS,
             timings=timings,
         )
+
+    def _belief(self, outcome: Attempt, ranking: Ranking, index: int, rank: int, scan: int = 2000) -> None:
+        """Fill the outcome's runner-up and how the last decision's belief moved since.
+
+        The runner-up is the first action ranked below the executed one (``rank``; those above
+        it could not be planned) at another start: what the planner would have taken next."""
+        start = self.grid.patch_index[index]
+        after = ranking.order[rank + 1 : rank + 1 + scan]
+        runner = next((int(i) for i in after if self.grid.patch_index[int(i)] != start), -1)
+        if runner >= 0:
+            outcome.runner_up = Action(*self.grid.action(runner))
+            outcome.runner_up_mean = float(ranking.mean[runner])
+            outcome.runner_up_std = float(ranking.std[runner])
+        if self._last_decision is not None:
+            chosen, previous_runner = self._last_decision
+            outcome.previous_mean = float(ranking.mean[chosen])
+            outcome.previous_std = float(ranking.std[chosen])
+            if previous_runner >= 0:
+                outcome.previous_runner_up_mean = float(ranking.mean[previous_runner])
+                outcome.previous_runner_up_std = float(ranking.std[previous_runner])
+        self._last_decision = (int(index), runner)
 
     def _finish(self, outcome: Attempt, patch: np.ndarray | None) -> MissionResult | None:
         """Record the outcome; a RECORD_FAILED result if that fails, else None."""

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -129,11 +129,16 @@ def message_definition(msg_class: type) -> tuple[str, str]:
 
 
 class _Codec:
-    """CDR encoder/decoder of one message class, from its definition text."""
+    """CDR encoder/decoder of one message class, from its definition text.
 
-    def __init__(self, msg_class: type) -> None:
+    ``schema``: (name, ros2msg text) of another version of the class (a record written
+    before a field was added); decoded messages then keep the class's defaults for the
+    fields that version lacks. Default: the installed definition.
+    """
+
+    def __init__(self, msg_class: type, schema: tuple[str, str] | None = None) -> None:
         self.msg_class = msg_class
-        self.schema_name, self.schema_text = message_definition(msg_class)
+        self.schema_name, self.schema_text = schema or message_definition(msg_class)
         self._encode = serialize_dynamic(self.schema_name, self.schema_text)[self.schema_name]
         self._decode = generate_dynamic(self.schema_name, self.schema_text)[self.schema_name]
 
@@ -148,6 +153,8 @@ def _to_rosidl(decoded: Any, msg_class: type) -> Any:
     """A rosidl message of ``msg_class`` filled from a decoded mcap_ros2 message."""
     msg = msg_class()
     for name, type_name in msg_class.get_fields_and_field_types().items():
+        if not hasattr(decoded, name):  # an older definition without this field: the default
+            continue
         value = getattr(decoded, name)
         inner = re.sub(r"^sequence<([^,>]+).*>$", r"\1", type_name)
         if "/" in inner:
@@ -169,11 +176,25 @@ def _to_rosidl(decoded: Any, msg_class: type) -> Any:
 _CODECS: dict[type, _Codec] = {}
 
 
-def codec(msg_class: type) -> _Codec:
-    """The cached codec of a message class."""
+_OLD_CODECS: dict[tuple[type, str], _Codec] = {}
+
+
+def codec(msg_class: type, schema: tuple[str, str] | None = None) -> _Codec:
+    """The cached codec of a message class (of the recorded definition ``schema``, if given).
+
+    A recorded definition that does not parse is not used: the installed one decodes (and the
+    attempt's checksum still guards its bytes)."""
     if msg_class not in _CODECS:
         _CODECS[msg_class] = _Codec(msg_class)
-    return _CODECS[msg_class]
+    if schema is None or schema[1] == _CODECS[msg_class].schema_text:
+        return _CODECS[msg_class]
+    key = (msg_class, schema[1])
+    if key not in _OLD_CODECS:
+        try:
+            _OLD_CODECS[key] = _Codec(msg_class, schema)
+        except Exception:  # a damaged definition (the messages' checksums do not cover it)
+            _OLD_CODECS[key] = _CODECS[msg_class]
+    return _OLD_CODECS[key]
 
 
 def patch_to_message(patch: np.ndarray) -> Float32MultiArray:
@@ -266,6 +287,7 @@ class _Attempt:
     """The raw records of one attempt: its messages (topic -> Message) and its checksum record."""
 
     messages: dict[str, Message] = field(default_factory=dict)
+    schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic -> (name, ros2msg text)
     checksum: str = ""
     size: int = 0  # bytes of its records in the file
 
@@ -282,6 +304,8 @@ class _RawRecord:
 def _raw_records(path: Path) -> _RawRecord:
     """The attempts and metadata of a possibly cut-off MCAP file, as stored."""
     channels: dict[int, str] = {}
+    schemas: dict[int, tuple[str, str]] = {}  # schema id -> (name, text)
+    channel_schema: dict[int, int] = {}
     attempts: dict[int, _Attempt] = {}
     metadata: dict[str, str] = {}
     truncated = False
@@ -293,11 +317,18 @@ def _raw_records(path: Path) -> _RawRecord:
         try:
             for record in StreamReader(stream, skip_magic=False).records:
                 length, position = stream.tell() - position, stream.tell()
-                if isinstance(record, Channel):
+                if isinstance(record, Schema):
+                    schemas[record.id] = (record.name, record.data.decode(errors="replace"))
+                elif isinstance(record, Channel):
                     channels[record.id] = record.topic
+                    channel_schema[record.id] = record.schema_id
                 elif isinstance(record, Message) and record.channel_id in channels:
                     a = attempts.setdefault(int(record.sequence), _Attempt())
-                    a.messages[channels[record.channel_id]] = record
+                    topic = channels[record.channel_id]
+                    a.messages[topic] = record
+                    schema = schemas.get(channel_schema.get(record.channel_id, -1))
+                    if schema is not None:
+                        a.schemas[topic] = schema
                     a.size += length
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata.update(record.metadata)
@@ -385,11 +416,12 @@ def read_record(path: str | os.PathLike, mission_id: str | None = None) -> Recor
     raw = _raw_records(path)
     header = {k: v for k, v in raw.metadata.items() if k != "sha256"}
     out = RecordedMission(metadata=header, truncated=raw.truncated)
-    outcome_codec, patch_codec = codec(ScoopOutcome), codec(Float32MultiArray)
     for n, a in _verified(raw, path, mission_id):
         try:
+            outcome_codec = codec(ScoopOutcome, a.schemas.get(OUTCOME_TOPIC))
             outcome = outcome_codec.decode(a.messages[OUTCOME_TOPIC].data)
             if SUPPORT_TOPIC in a.messages:
+                patch_codec = codec(Float32MultiArray, a.schemas.get(SUPPORT_TOPIC))
                 out.patches[n] = patch_from_message(patch_codec.decode(a.messages[SUPPORT_TOPIC].data))
         except (ValueError, TypeError, IndexError, AssertionError, RecordError) as exc:
             raise RecordError(
@@ -440,13 +472,26 @@ class MissionRecordWriter:
             if meta:
                 header = {k: str(v) for k, v in meta.items() if k != "sha256"}
                 self._writer.add_metadata(METADATA_NAME, {**header, "sha256": header_checksum(header)})
+            # An attempt recorded with an older definition of its message keeps its bytes (its
+            # checksum covers them) on a channel of that definition (same topic).
+            older: dict[tuple[str, str], int] = {}
+            current = {
+                SUPPORT_TOPIC: codec(Float32MultiArray).schema_text,
+                OUTCOME_TOPIC: codec(ScoopOutcome).schema_text,
+            }
             for n, attempt in previous:  # verified attempts only, each with its checksum
                 for topic in (SUPPORT_TOPIC, OUTCOME_TOPIC):
                     rec = attempt.messages.get(topic)
-                    if rec is not None:
-                        self._writer.add_message(
-                            self._channels[topic], rec.log_time, rec.data, rec.publish_time, rec.sequence
-                        )
+                    if rec is None:
+                        continue
+                    channel = self._channels[topic]
+                    schema = attempt.schemas.get(topic)
+                    if schema is not None and schema[1] != current[topic]:
+                        if (topic, schema[1]) not in older:
+                            sid = self._writer.register_schema(schema[0], "ros2msg", schema[1].encode())
+                            older[(topic, schema[1])] = self._writer.register_channel(topic, "cdr", sid)
+                        channel = older[(topic, schema[1])]
+                    self._writer.add_message(channel, rec.log_time, rec.data, rec.publish_time, rec.sequence)
                 self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(n), "sha256": attempt.checksum})
             self._sync()
             os.replace(tmp, self.path)

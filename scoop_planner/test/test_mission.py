@@ -165,6 +165,27 @@ def test_ucb_adapts_with_the_support_set_and_records_before_each_decision():
     assert patch.shape == (4, 2, 2) and int(patch[0, 0, 0]) == GRID.patch_index[0]
 
 
+def test_each_outcome_reports_its_runner_up_and_how_the_last_decisions_belief_moved():
+    world = FakeWorld(good=set(), lure=0, std_bonus=9)
+    _result, recorded = run(world, budget=2)
+    first, second = (r[0] for r in recorded)
+    # Attempt 1 takes action 9 (UCB 2e-5 + 2 x 4e-5 = 1e-4, the lure's 7e-5 next): its runner-up
+    # is the best action at another start, the lure at start 0, with its mean / std then.
+    assert GRID.patch_index[9] != GRID.patch_index[0]
+    assert first.runner_up is not None and first.runner_up.x == GRID.action(0)[0]
+    assert (first.runner_up_mean, first.runner_up_std) == (5e-5, 1e-5)
+    assert math.isnan(first.previous_mean) and math.isnan(first.previous_runner_up_mean)
+    # Attempt 2's decision saw attempt 1's 1e-5: the mock posterior pins start 9's actions there.
+    assert (second.previous_mean, second.previous_std) == (1e-5, 0.0)
+    assert (second.previous_runner_up_mean, second.previous_runner_up_std) == (5e-5, 1e-5)
+
+
+def test_policies_without_a_model_report_no_belief():
+    world = FakeWorld(good=set())
+    _result, recorded = run(world, policy="vol-max", budget=2)
+    assert all(r[0].runner_up is None and math.isnan(r[0].previous_mean) for r in recorded)
+
+
 def test_next_best_is_taken_when_planning_fails():
     world = FakeWorld(good=set(), lure=5)
     a = GRID.action(5)

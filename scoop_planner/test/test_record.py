@@ -77,6 +77,32 @@ def test_reopening_keeps_everything_and_appends(tmp_path):
     assert rec.metadata == {"mission_id": "m2", "resumed": "1"}
 
 
+def test_a_record_written_before_fields_were_added_still_reads_and_resumes(tmp_path, monkeypatch):
+    """A mission recorded by an older ScoopOutcome (without the belief fields) is read with that
+    definition, the new fields at their defaults; resumed, it keeps the old bytes (checksums
+    intact) on a channel of the old definition and appends new outcomes with the new one."""
+    from scoop_planner import mission_record as mr
+
+    name, text = codec(ScoopOutcome).schema_name, codec(ScoopOutcome).schema_text
+    own, rest = text.split("=" * 80, 1)
+    old_text = own.split("# How the planner's belief moves")[0] + "=" * 80 + rest
+    assert "runner_up" not in old_text.split("=" * 80)[0] and "runner_up" in text
+    path = record_path(tmp_path, "m1")
+    with monkeypatch.context() as m:  # the writer of an older release
+        m.setitem(mr._CODECS, ScoopOutcome, mr._Codec(ScoopOutcome, (name, old_text)))
+        with MissionRecordWriter(path, {"mission_id": "m1"}) as w:
+            w.append(outcome(1, 3e-5), patch(1))
+    rec = read_record(path, "m1")
+    assert rec.outcomes[0] == outcome(1, 3e-5)  # the missing fields keep their defaults
+    new = outcome(2, 5e-5)
+    new.runner_up_mean, new.runner_up_std, new.previous_mean = 4e-5, 2e-5, 1e-5
+    with MissionRecordWriter(path, {"mission_id": "m1"}) as w:  # resumed by this release
+        w.append(new, patch(2))
+    rec = read_record(path, "m1")
+    assert rec.outcomes == [outcome(1, 3e-5), new]
+    np.testing.assert_array_equal(rec.patches[1], patch(1))
+
+
 def test_bytes_are_what_rclpy_serialises(tmp_path):
     serialization = pytest.importorskip("rclpy.serialization")
     from mcap.records import Channel, Message
