@@ -23,6 +23,12 @@
     scoop.width: 0.08                                # m, blade width
     # The measuring pose: scoop_tip in the tray frame, opening up, in the camera's view.
     cell.T_tray_measure: [0.25, -0.15, 0.40, 0.0, 0.0, 0.0]
+    # The observing pose: UR5e joints (rad) with the arm folded away from the tray, out of the
+    # camera's view (every joint at tray y <= -0.40 m). At the measuring pose the arm hides about
+    # a sixth of the tray from the camera, so the mission moves here before each observation, as
+    # the databases are rendered; on the planner's preferred IK branch (elbow q3 < 0, sin q5 > 0).
+    # The simulator parks the arm here.
+    cell.q_observe: [-3.959, -1.2416, -2.2, -1.2713, 1.5713, 0.7534]
     # Force limit on the scoop (norm at scoop_tip) when an ExecuteScoop goal gives none (the arm
     # driver's parameter); the mission pulls a jammed scoop out with twice this.
     default_max_force: 80.0                          # N

@@ -82,6 +82,7 @@ class CellDescription:
         T_flange_tip: the tool frame scoop_tip on the flange tool0 (pose vector).
         scoop_width: blade width, m.
         T_tray_measure: the measuring pose of scoop_tip in the tray frame (pose vector).
+        q_observe: (6,) rad, UR5e joints of the observing pose (the arm out of the camera's view).
         default_max_force: N, force limit on a scoop whose ExecuteScoop goal gives none.
         retract_height, retract_speed: m and m/s of the straight-up pull-out after an abort.
     """
@@ -98,6 +99,7 @@ class CellDescription:
     T_flange_tip: Pose6
     scoop_width: float
     T_tray_measure: Pose6
+    q_observe: Pose6
     default_max_force: float
     retract_height: float
     retract_speed: float
@@ -152,6 +154,7 @@ def load_cell(path: Path | str | None = None) -> CellDescription:
         T_flange_tip=pose("cell.T_flange_tip"),
         scoop_width=number("scoop.width"),
         T_tray_measure=pose("cell.T_tray_measure"),
+        q_observe=pose("cell.q_observe"),
         default_max_force=number("default_max_force"),
         retract_height=number("retract_height"),
         retract_speed=number("retract_speed"),

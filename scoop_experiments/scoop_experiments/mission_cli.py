@@ -11,7 +11,7 @@ its runner-up moved) and the result, then saves under ``--out``: ``attempts.png`
 paper's Fig. 7: the attempts drawn on the terrain image, arrows coloured by volume, beside the
 predicted and measured volume of each attempt), ``result.json`` and the mission's MCAP record.
 
-    scoop_mission [--terrain peanuts-slate-shredded|gravel-cardboard|test] [--seed 3] [--threshold B]
+    scoop_mission [--terrain peanuts-slate-shredded|gravel-cardboard|test] [--seed 2] [--threshold B]
                   [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
                   [--out runs/mission-...] [--no-graph] [--domain-id N] [--keep-terrain]
 
@@ -268,7 +268,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--seed",
         type=int_in(0, 2**32 - 1),
-        default=3,
+        default=2,  # the default terrain with seed 2: the first guess is on the sheet, the second on gravel
         help="terrain seed (topography, grains; with --terrain test also which of the 15)",
     )
     ap.add_argument(

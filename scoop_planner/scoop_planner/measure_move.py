@@ -1,4 +1,5 @@
-"""The move that brings the (empty) scoop to the measuring pose, for the empty-scoop calibration.
+"""The free moves of the mission: to the measuring pose (calibration, after an abort) and to the
+observing pose (before each observation, so the arm hides nothing of the tray from the camera).
 
 A mission calibrates the volume measurement before its first scoop: the scoop must be empty
 at ``cell.T_tray_measure`` when ``/scoop_volume/calibrate_empty`` runs, and nothing else in the
@@ -56,6 +57,51 @@ def plan_to_measure(
         q = planner.kinematics.lift_to_limits(sol, q0)
         if q is not None:
             goals.append(q)
+    return _quickest_free_move(planner, q0, goals, limits, lift, max_height, "the measuring pose")
+
+
+def plan_to_observe(
+    start_joints: np.ndarray,
+    q_observe: np.ndarray,
+    planner: ScoopTrajectoryPlanner | None = None,
+    speed_scale: float = 0.35,
+    max_height: float = 1.0,
+    lift_speed: float = 0.05,
+) -> PlannedTrajectory:
+    """Timed move (T samples) from ``start_joints`` (6,) rad to the observing joints ``q_observe``
+    (6,) rad (cell.yaml's ``cell.q_observe``: the arm out of the camera's view); PlannerError if
+    blocked. The same move as :func:`plan_to_measure` (slowed limits, a lift out of the tray
+    first, checked against the tray and the IK branch), to fixed joints."""
+    if not 0.0 < speed_scale <= 1.0:
+        raise PlannerError(f"speed_scale {speed_scale}: valid range is (0, 1]")
+    planner = planner or ScoopTrajectoryPlanner()
+    q0 = np.asarray(start_joints, dtype=float).reshape(-1)
+    goal = np.asarray(q_observe, dtype=float).reshape(-1)
+    for name, q in (("start joints", q0), ("observing joints", goal)):
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise PlannerError(f"{name} {q.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    lim = planner.config.joint_limits
+    limits = JointLimits(
+        lim.max_velocity * speed_scale, lim.max_acceleration * speed_scale**2, lim.max_jerk * speed_scale**3
+    )
+    lift = _lift(planner, q0, limits, lift_speed)
+    if lift is not None:
+        q0 = np.asarray(lift.sample(np.array([lift.duration]))[0][-1], dtype=float)
+    return _quickest_free_move(planner, q0, [goal], limits, lift, max_height, "the observing pose")
+
+
+def _quickest_free_move(
+    planner: ScoopTrajectoryPlanner,
+    q0: np.ndarray,
+    goals: list[np.ndarray],
+    limits: JointLimits,
+    lift,
+    max_height: float,
+    what: str,
+) -> PlannedTrajectory:
+    """The quickest unblocked straight joint move from ``q0`` to one of ``goals``, after ``lift``
+    (or None), sampled at the planner's period; PlannerError naming ``what`` if all are blocked."""
+    c = planner.config
     best, best_duration, reasons = None, np.inf, []
     for q_goal in goals:
         move = JointMove(q0, q_goal, limits)
@@ -67,7 +113,7 @@ def plan_to_measure(
         else:
             reasons.append(why)
     if best is None:
-        raise PlannerError(f"no free joint move to the measuring pose: {'; '.join(sorted(set(reasons)))}")
+        raise PlannerError(f"no free joint move to {what}: {'; '.join(sorted(set(reasons)))}")
     pieces = [best] if lift is None else [lift, best]
     starts = np.cumsum([0.0] + [m.duration for m in pieces])
     t = np.arange(0.0, starts[-1], c.sample_period)

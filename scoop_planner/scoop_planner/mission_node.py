@@ -142,6 +142,26 @@ PARAMETERS = (
         "name of the service planning the move to the measuring pose (timeout: timeouts.plan)",
     ),
     Param(
+        "services.plan_to_observe",
+        "str",
+        _DEFAULT_PORTS.plan_to_observe,
+        "name of the service planning the move to the observing pose (timeout: timeouts.plan)",
+    ),
+    Param(
+        "observe.clear_view",
+        "bool",
+        _DEFAULT_PORTS.clear_view,
+        "before each observation move the arm to cell.q_observe, out of the camera's view "
+        "(at the measuring pose it hides about a sixth of the tray)",
+    ),
+    Param(
+        "cell.q_observe",
+        "float[]",
+        list(_DEFAULT_PORTS.q_observe),
+        "UR5e joints of the observing pose, rad (scoop_description/config/cell.yaml)",
+        length=6,
+    ),
+    Param(
         "services.calibrate",
         "str",
         _DEFAULT_PORTS.calibrate,
@@ -268,6 +288,7 @@ class MissionNode(Node):
                     "plan",
                     "plan_first",
                     "plan_to_measure",
+                    "plan_to_observe",
                     "execute",
                     "measure",
                 )
@@ -281,6 +302,8 @@ class MissionNode(Node):
             wait_for_server=float(v("timeouts.wait_for_server")),
             max_force=float(v("execute.max_force")),
             max_tracking_error=float(v("execute.max_tracking_error")),
+            clear_view=bool(v("observe.clear_view")),
+            q_observe=tuple(float(q) for q in v("cell.q_observe")),
         )
 
     # -- action -----------------------------------------------------------------------------------

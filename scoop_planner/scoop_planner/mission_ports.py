@@ -76,6 +76,7 @@ class PortConfig:
     plan: str = "/scoop_trajectory/plan"
     plan_first: str = "/scoop_trajectory/plan_first"
     plan_to_measure: str = "/scoop_trajectory/plan_to_measure"
+    plan_to_observe: str = "/scoop_trajectory/plan_to_observe"
     execute: str = "/scoop_arm_driver/execute_scoop"
     measure: str = "/scoop_volume/measure"
     calibrate: str = "/scoop_volume/calibrate_empty"
@@ -91,6 +92,11 @@ class PortConfig:
     model: str = ""  # ScoreActions model; empty = the scorer's default
     max_force: float = 0.0  # N, ExecuteScoop limit; 0 = the driver's default
     max_tracking_error: float = 0.0  # m; 0 = the driver's default
+    # Before each observation move the arm to the observing joints (out of the camera's view:
+    # at the measuring pose it hides about a sixth of the tray), as the databases are rendered.
+    clear_view: bool = True
+    q_observe: tuple[float, ...] = tuple(CELL.q_observe)  # rad
+    at_observe_tolerance: float = 0.02  # rad, largest joint difference that counts as there
 
 
 SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~4 s) is gone
@@ -168,6 +174,9 @@ class RosPorts:
         self._plan_to_measure = node.create_client(
             PlanToMeasure, config.plan_to_measure, callback_group=group
         )
+        self._plan_to_observe = node.create_client(
+            PlanToMeasure, config.plan_to_observe, callback_group=group
+        )
         self._measure = node.create_client(MeasureVolume, config.measure, callback_group=group)
         self._execute = ActionClient(node, ExecuteScoop, config.execute, callback_group=group)
         self._calibrate = node.create_client(CalibrateEmpty, config.calibrate, callback_group=group)
@@ -184,6 +193,7 @@ class RosPorts:
             self._plan,
             self._plan_first,
             self._plan_to_measure,
+            self._plan_to_observe,
         ):
             self.node.destroy_client(c)
         for c in (self._measure, self._calibrate):
@@ -284,6 +294,9 @@ class RosPorts:
 
     # -- ports --------------------------------------------------------------------------------
     def observe(self) -> Observation:
+        """Capture the tray, first moving the arm out of the camera's view (``config.clear_view``)."""
+        if self.config.clear_view and not self._at_observe():
+            self._free_move(self._plan_to_observe, "move to the observing pose", max_force=None)
         req = CaptureObservation.Request()
         end = time.monotonic() + self.config.capture_timeout
         while True:  # no synchronised pair yet (a loaded machine, a fresh terrain render): ask again
@@ -531,9 +544,8 @@ class RosPorts:
             )
         return float(res.volume)
 
-    def _to_measure(self) -> None:
-        """Move the scoop from where it is to the measuring pose (a slow free joint move, hard stiffness)."""
-
+    def _current_joints(self) -> np.ndarray:
+        """(6,) rad, the arm's joints from the latest joint state (waits briefly for the first)."""
         end = time.monotonic() + self.config.wait_for_server + 5.0
         while self._joints is None and time.monotonic() < end and not self.stop.is_set():
             time.sleep(0.05)
@@ -544,22 +556,31 @@ class RosPorts:
             raise StageError(
                 MissionCode.EXECUTION_FAILED, f"{self.config.joint_states} lacks the UR5e joints"
             )
-        req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
-        res = self._call(
-            self._plan_to_measure, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED,
-            "move to the measuring pose", stateless=True,
-        )  # fmt: skip
-        if res.error_code != PlanToMeasure.Response.SUCCESS:
-            raise StageError(
-                MissionCode.PLANNING_FAILED, f"move to the measuring pose ({res.error_code}): {res.error_msg}"
-            )
-        plan = res.trajectory
+        return np.asarray(q, dtype=float)
+
+    def _at_observe(self) -> bool:
+        q = self._current_joints()
+        return bool(np.max(np.abs(q - np.asarray(self.config.q_observe))) <= self.config.at_observe_tolerance)
+
+    def _to_measure(self) -> None:
+        """Move the scoop from where it is to the measuring pose (a slow free joint move, hard stiffness)."""
         # a scoop jammed in the soil after an abort is pulled out against the soil: twice the
         # scoop's force limit (the driver's default when the goal gives 0)
         force = 2.0 * (self.config.max_force if self.config.max_force > 0 else CELL.default_max_force)
-        report = self._run_trajectory(plan, ScoopAction.STIFFNESS_HARD, max_force=force)
+        self._free_move(self._plan_to_measure, "move to the measuring pose", max_force=force)
+
+    def _free_move(self, client, what: str, max_force: float | None) -> None:
+        """Plan (``client``: a PlanToMeasure service) and run a slow free move from the current joints."""
+        q = self._current_joints()
+        req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
+        res = self._call(
+            client, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, what, stateless=True,
+        )  # fmt: skip
+        if res.error_code != PlanToMeasure.Response.SUCCESS:
+            raise StageError(MissionCode.PLANNING_FAILED, f"{what} ({res.error_code}): {res.error_msg}")
+        report = self._run_trajectory(res.trajectory, ScoopAction.STIFFNESS_HARD, max_force=max_force)
         if not report.ok:
-            raise StageError(MissionCode.EXECUTION_FAILED, f"move to the measuring pose: {report.message}")
+            raise StageError(MissionCode.EXECUTION_FAILED, f"{what}: {report.message}")
 
     def recover(self) -> None:
         """Move the scoop from where a dead mission node left it to the measuring pose."""

@@ -7,12 +7,14 @@ Services:
 - ``~/plan_first`` (PlanFirstFeasible): the first feasible of a ranked list of actions, each
   screened quickly and then planned in full (the mission's planning step, one round trip);
 - ``~/plan_to_measure`` (PlanToMeasure): the slow free move to the measuring pose from wherever
-  the arm is (after an abort, a restart, at calibration).
+  the arm is (after an abort, a restart, at calibration);
+- ``~/plan_to_observe`` (PlanToMeasure): the same move to the observing joints ``cell.q_observe``
+  (the arm out of the camera's view), before each observation.
 The start joints are the request's, or the latest ``/joint_states`` when the request leaves
-them empty. All three use the node's one planner configuration.
+them empty. All of them use the node's one planner configuration.
 
 Parameters (cell geometry as in scoop_description/config/cell.yaml; limits validated on set):
-``cell.T_tray_base``, ``cell.T_flange_tip``, ``cell.T_tray_measure``, ``tray.size``,
+``cell.T_tray_base``, ``cell.T_flange_tip``, ``cell.T_tray_measure``, ``cell.q_observe``, ``tray.size``,
 ``scoop.width``, ``max_velocity``, ``max_acceleration``, ``max_jerk`` (6 each, per joint),
 ``scoop_speed``, ``scoop_angular_speed``, ``transfer_speed``, ``transfer_angular_speed``,
 ``clearance``, ``sample_period``, ``depth_min``, ``depth_max``, ``joint_states_topic``.
@@ -29,13 +31,14 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from scoop_description import CELL
 from scoop_msgs.msg import ScoopAction
 from scoop_msgs.srv import PlanFirstFeasible, PlanScoopTrajectory, PlanToMeasure
 from scoop_node import Param, Parameters, run
 from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE, CellGeometry
 from scoop_planner.conversions import joints_from_joint_state, trajectory_to_msg
 from scoop_planner.errors import PlannerError
-from scoop_planner.measure_move import plan_to_measure
+from scoop_planner.measure_move import plan_to_measure, plan_to_observe
 from scoop_planner.path_timing import JointLimits
 from scoop_planner.trajectory import (
     CODE_NAMES,
@@ -123,6 +126,13 @@ PARAMETERS = (
         DEFAULT_POSES["T_tray_measure"],
         "measuring pose of scoop_tip in the tray frame",
     ),
+    Param(
+        "cell.q_observe",
+        "float[]",
+        list(CELL.q_observe),
+        "UR5e joints of the observing pose (arm out of the camera's view), rad",
+        length=6,
+    ),
     Param("tray.size", "float[]", DEFAULT_TRAY_SIZE, "tray inner length, width, wall height, m"),
     Param("scoop.width", "float", DEFAULT_SCOOP_WIDTH, "scoop blade width, m", range=(0.005, 0.5)),
     Param(
@@ -174,7 +184,15 @@ class TrajectoryNode(Node):
             self._on_plan_to_measure,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self.get_logger().info("planning scoop trajectories on ~/plan, ~/plan_first and ~/plan_to_measure")
+        self.create_service(
+            PlanToMeasure,
+            "~/plan_to_observe",
+            self._on_plan_to_observe,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
+        self.get_logger().info(
+            "planning scoop trajectories on ~/plan, ~/plan_first, ~/plan_to_measure and ~/plan_to_observe"
+        )
 
     # ------------------------------------------------------------------ parameters
     def _config_from(self, overrides: dict) -> PlannerConfig:
@@ -321,6 +339,13 @@ class TrajectoryNode(Node):
         return response
 
     def _on_plan_to_measure(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response):
+        return self._free_move(request, response, plan_to_measure)
+
+    def _on_plan_to_observe(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response):
+        q_observe = np.asarray(self.get_parameter("cell.q_observe").value, dtype=float)
+        return self._free_move(request, response, lambda q, planner: plan_to_observe(q, q_observe, planner))
+
+    def _free_move(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response, plan_move):
         planner, start, why = self._start(request.start_joints)
         if start is None or start.shape != (6,) or not np.all(np.isfinite(start)):
             response.error_code = PlanToMeasure.Response.INVALID_REQUEST
@@ -329,7 +354,7 @@ class TrajectoryNode(Node):
             )
             return response
         try:
-            traj = plan_to_measure(start, planner)
+            traj = plan_move(start, planner)
         except PlannerError as exc:
             response.error_code, response.error_msg = PlanToMeasure.Response.BLOCKED, str(exc)
             return response

@@ -59,3 +59,28 @@ def test_bad_inputs():
         plan_to_measure(np.zeros(5))
     with pytest.raises(PlannerError, match=r"\(0, 1\]"):
         plan_to_measure(PARKED, speed_scale=0.0)
+
+
+def test_the_move_to_the_observing_pose_ends_at_its_joints_from_the_measuring_pose_or_the_soil():
+    from scoop_description import CELL
+    from scoop_planner.measure_move import plan_to_observe
+
+    planner = ScoopTrajectoryPlanner()
+    q_observe = np.array(CELL.q_observe)
+    home = planner.measure_pose_joints(q_observe)
+    traj = plan_to_observe(home, q_observe, planner)
+    np.testing.assert_allclose(traj.joint_positions[0], home, atol=1e-9)
+    np.testing.assert_allclose(traj.joint_positions[-1], q_observe, atol=1e-9)
+    assert np.all(np.abs(traj.joint_velocities) <= 0.35 * planner.config.joint_limits.max_velocity + 1e-6)
+    # after a scoop stopped in the soil: lifted straight up first, then the same free move
+    scoop = planner.plan(0.1, 0.05, 0.0, 0.05, 0.1, home)
+    low = scoop.joint_positions[np.flatnonzero(scoop.phase == PHASE_DRAG)[-1]]
+    out = plan_to_observe(low, q_observe, planner)
+    np.testing.assert_allclose(out.joint_positions[-1], q_observe, atol=1e-9)
+    z = (planner.config.cell.T_tray_base @ out.T_base_tip)[:, 2, 3]
+    up = np.flatnonzero(z >= 0.25 - 1e-6)[0]
+    np.testing.assert_allclose(
+        out.T_base_tip[: up + 1, :2, 3], np.broadcast_to(out.T_base_tip[0, :2, 3], (up + 1, 2)), atol=1e-4
+    )
+    with pytest.raises(PlannerError, match="observing joints"):
+        plan_to_observe(home, np.full(6, np.nan), planner)

@@ -132,6 +132,7 @@ def start_mission_node(graph, tmp_path, **params):
                     "grid.x_count": 3,
                     "grid.y_count": 2,
                     "calibrate_on_start": False,
+                    "observe.clear_view": False,  # the fake world has no arm to move out of view
                     **params,
                 }
             ],

@@ -40,12 +40,12 @@ from scoop_sim.soil import ScoopEvent, SoilModel
 from scoop_sim.terrain import MAX_ELEVATION, Terrain, TerrainInfo, TerrainSpec, random_spec, terrain_id
 from scoop_sim.trajectory import PHASE_LIFT, PoseTrajectory, _Builder, from_waypoints
 
-# rad, arm folded away from the tray, out of the camera's view (every joint at tray y <= -0.40 m).
-# On the planner's preferred IK branch (elbow q3 < 0, sin q5 > 0): the planner never changes
-# branch (a Cartesian controller cannot), so the park pose decides the branch of a whole mission;
-# this one plans the most grid actions and its measuring pose leaves the bowl in full view. Same
-# scoop pose as the former [-pi/2, -1.9, 2.2, -1.87, -pi/2, 0] (other branch).
-Q_PARK = np.array([-3.959, -1.2416, -2.2, -1.2713, 1.5713, 0.7534])
+# rad, the park pose: cell.yaml's observing pose, the arm folded away from the tray, out of the
+# camera's view. On the planner's preferred IK branch (elbow q3 < 0, sin q5 > 0): the planner
+# never changes branch (a Cartesian controller cannot), so the park pose decides the branch of a
+# whole mission; this one plans the most grid actions and its measuring pose leaves the bowl in
+# full view. Same scoop pose as the former [-pi/2, -1.9, 2.2, -1.87, -pi/2, 0] (other branch).
+Q_PARK = np.array(CELL.q_observe)
 Q_READY = np.array([math.pi / 2, -1.2, 1.6, -1.97, -math.pi / 2, 0.0])  # rad, scoop over the tray
 # rad, IK seed of the measuring pose: the branch whose wrist stays out of the overhead camera's
 # view of the bowl (the elbow-up branch nearest Q_READY puts wrists 1 and 2 over the back of
