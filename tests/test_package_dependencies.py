@@ -61,6 +61,8 @@ KEYS = {
 WORKSPACE = set(PYTHON_PACKAGES) | {"scoop_msgs"}
 ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs", "launch", "launch_ros"}
 ROS |= {
+    "diagnostic_msgs",
+    "nav_msgs",
     "rcl_interfaces",
     "rclpy",
     "rosgraph_msgs",
@@ -69,6 +71,7 @@ ROS |= {
     "std_srvs",
     "trajectory_msgs",
     "unique_identifier_msgs",
+    "visualization_msgs",
 } | set(PYTHON_PACKAGES)
 ROS.add("scoop_msgs")
 

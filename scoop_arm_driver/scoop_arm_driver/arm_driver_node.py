@@ -72,6 +72,8 @@ from scoop_description import CELL
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopTrajectory
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
+from scoop_node.health import Level
 
 R = ExecuteScoop.Result
 PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
@@ -150,7 +152,14 @@ PARAMETERS = (
         check=_not_zero,
         constraint="not all 0",
     ),
+    *DIAGNOSTIC_PARAMETERS,
 )
+STATE_MAX_AGE_S = 2.0  # current_pose / wrench older than this make /diagnostics WARN (idle or not)
+_PHASE_NAMES = {
+    getattr(ScoopTrajectory, n): n.removeprefix("PHASE_").lower()
+    for n in dir(ScoopTrajectory)
+    if n.startswith("PHASE_")
+}
 
 
 def _quat_angle(qa: np.ndarray, qb: np.ndarray) -> float:
@@ -199,8 +208,16 @@ class ArmDriverNode(Node):
         self._base_frame = self.get_parameter("base_frame").value
         self._pose = _Latest()
         self._force = _Latest()
-        self.create_subscription(PoseStamped, f"{ctrl}/current_pose", self._on_pose, 10)
         self._wrench_topic = str(self.get_parameter("wrench_topic").value)
+        self.diagnostics = Diagnostics(self)
+        health = self.diagnostics.health
+        self._pose_watch = health.topic(f"{ctrl}/current_pose", max_age=STATE_MAX_AGE_S)
+        self._wrench_watch = health.topic(self._wrench_topic, max_age=STATE_MAX_AGE_S)
+        self._stiffness_level: int | None = None  # the level last applied to the controller
+        self._goal_force_limit = float("nan")  # N, of the running (or last) scoop
+        health.set_state(Level.OK, "idle")
+        health.add_values(self._diagnostic_values)
+        self.create_subscription(PoseStamped, f"{ctrl}/current_pose", self._on_pose, 10)
         self.create_subscription(WrenchStamped, self._wrench_topic, self._on_wrench, qos_profile_sensor_data)
         zero = str(self.get_parameter("zero_ft_service").value)
         self._zero_ft = self.create_client(Trigger, zero) if zero else None
@@ -213,7 +230,7 @@ class ArmDriverNode(Node):
             self,
             ExecuteScoop,
             "~/execute_scoop",
-            execute_callback=self._execute,
+            execute_callback=self.diagnostics.timed("~/execute_scoop", self._execute),
             goal_callback=self._on_goal,
             cancel_callback=lambda _h: CancelResponse.ACCEPT,
         )
@@ -224,10 +241,27 @@ class ArmDriverNode(Node):
         return self.get_parameter(name).value
 
     def _on_pose(self, msg: PoseStamped) -> None:
+        self._pose_watch.tick()
         self._pose.set(pose7_from_msg(msg))
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
+        self._wrench_watch.tick()
         self._force.set(force_from_wrench(msg))
+
+    def _diagnostic_values(self) -> list[tuple[str, object]]:
+        """Live values of /diagnostics: the limits, the wrench and the stiffness last applied."""
+        force = self._force.get(1e9)
+        level = self._stiffness_level
+        return [
+            ("controller", str(self._p("controller"))),
+            ("executing", self._busy.locked()),
+            ("stiffness applied", {None: "none yet", 0: "soft", 1: "hard"}.get(level, str(level))),
+            ("default force limit (N)", float(self._p("default_max_force"))),
+            ("scoop force limit (N)", self._goal_force_limit),
+            ("wrench force (N)", float(np.linalg.norm(force)) if force is not None else float("nan")),
+            ("tracking-error limit (m)", float(self._p("default_max_tracking_error"))),
+            ("state timeout (s)", float(self._p("state_timeout"))),
+        ]
 
     def _on_goal(self, _goal) -> GoalResponse:
         if self._busy.locked():
@@ -270,6 +304,7 @@ class ArmDriverNode(Node):
             raise _Abort(
                 R.CONTROLLER_UNAVAILABLE, f"the controller's stiffness reads back {read}, not {wanted}"
             )
+        self._stiffness_level = int(level)
         return read
 
     def _check_force_sensor(self, schedule: StreamSchedule) -> None:
@@ -344,6 +379,7 @@ class ArmDriverNode(Node):
         else:
             clock = StreamClock(schedule)
         level = None
+        last_phase = None
         last_wall = time.monotonic()
         next_tick = last_wall
         last_fb = -1e9
@@ -373,6 +409,11 @@ class ArmDriverNode(Node):
             t = clock.advance(dt, error)
             last_wall = wall
             target, phase, progress = schedule.target(t)
+            if monitor is not None and phase != last_phase:
+                last_phase = phase
+                self.diagnostics.health.set_state(
+                    Level.OK, f"executing a scoop: {_PHASE_NAMES.get(int(phase), phase)}"
+                )
             if stiffness_for_phase is not None and not clock.at_gate:
                 wanted = stiffness_for_phase(phase)
                 if wanted != level:
@@ -490,6 +531,7 @@ class ArmDriverNode(Node):
                 )
             except ArmDriverError as exc:
                 raise _Abort(R.INVALID_TRAJECTORY, str(exc)) from exc
+            self._goal_force_limit = float(monitor.max_force)
             self.get_logger().info(
                 f"executing a trajectory of {len(schedule.poses)} poses ({schedule.time_from_start[-1]:.1f} s), "
                 f"stiffness {goal.stiffness}"
@@ -534,6 +576,10 @@ class ArmDriverNode(Node):
         if monitor is not None:
             result.peak_force, result.peak_tracking_error = monitor.peak_force, monitor.peak_tracking_error
         result.duration = self._now() - started
+        self.diagnostics.health.set_state(
+            Level.OK, f"idle (last scoop: {'done' if result.error_code == R.SUCCESS else result.error_msg})"
+        )
+        self.diagnostics.health.set("last scoop peak force (N)", float(result.peak_force))
         if result.error_code == R.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.error_code == R.SUCCESS:

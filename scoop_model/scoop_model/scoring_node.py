@@ -24,6 +24,7 @@ code 2; at run time the parameter change is refused with it and the old models s
 
 from __future__ import annotations
 
+import hashlib
 import queue
 import threading
 from pathlib import Path
@@ -37,10 +38,12 @@ from rclpy.task import Future
 from scoop_model.conversions import fill_error, fill_response, request_from_msg
 from scoop_model.errors import ModelError
 from scoop_model.model_files import load_one_model
-from scoop_model.model_io import LoadedModel
+from scoop_model.model_io import LoadedModel, model_paths
 from scoop_model.scoring import Scorer, ScoreStatus, ScoringError
 from scoop_msgs.srv import ScoreActions
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
+from scoop_node.health import Level
 
 
 def default_model_path() -> str:
@@ -73,7 +76,20 @@ PARAMETERS = (
         "requests that may wait while one is scored; more are answered BUSY",
         range=(0, MAX_PENDING_LIMIT),
     ),
+    *DIAGNOSTIC_PARAMETERS,
 )
+
+
+def model_id(path: str) -> str:
+    """The id of a model's files: the first 12 hex digits of the sha256 of its header and weights
+    ("" when they cannot be read)."""
+    h = hashlib.sha256()
+    try:
+        for part in model_paths(path):
+            h.update(Path(part).read_bytes())
+    except OSError:
+        return ""
+    return h.hexdigest()[:12]
 
 
 def load_models(model_path: str, extra: list[str]) -> tuple[dict[str, LoadedModel], str]:
@@ -115,6 +131,9 @@ class ScoringNode(Node):
             self.get_parameter("cache_size").value,
         )
         self.max_pending = int(self.get_parameter("max_pending").value)
+        self.diagnostics = Diagnostics(self)
+        self._describe_models()
+        self.diagnostics.health.add_values(lambda: [("requests queued or scoring", self._jobs_in)])
         self._jobs: queue.SimpleQueue[_Job | None] = queue.SimpleQueue()
         self._jobs_in = 0  # jobs queued or being scored
         self._lock = threading.Lock()
@@ -127,13 +146,24 @@ class ScoringNode(Node):
         self.create_service(
             ScoreActions,
             "~/score_actions",
-            self._score,
+            self.diagnostics.timed("~/score_actions", self._score),
             qos_profile=qos,
             callback_group=ReentrantCallbackGroup(),
         )
         self.get_logger().info(
             f"serving {self.resolve_service_name('~/score_actions')} with models {', '.join(models)} (default {default})"
         )
+
+    def _describe_models(self) -> None:
+        """/diagnostics: the models served, the default and the id of its files."""
+        health = self.diagnostics.health
+        default, path = self.scorer.default, self.params["model_path"] or default_model_path()
+        ident = model_id(path)
+        health.set("models", ", ".join(self.scorer.models))
+        health.set("default model", default)
+        health.set("default model path", path)
+        health.set("default model id", ident)
+        health.set_state(Level.OK, f"serving model {default} (id {ident})")
 
     def _check(self, changes: dict) -> str:
         """On set: new models must load (the old ones stay until they do)."""
@@ -155,6 +185,7 @@ class ScoringNode(Node):
             loaded, self._loaded = self._loaded, None
             models, default = loaded[1:] if loaded and loaded[0] == key else load_models(key[0], list(key[1]))
             self.scorer = Scorer(models, default, self.scorer.max_candidates, self.scorer.cache_size)
+            self._describe_models()
         if "max_candidates" in changes:
             self.scorer.max_candidates = int(changes["max_candidates"])
         if "cache_size" in changes:

@@ -31,6 +31,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from scoop_msgs.msg import RGBDObservation
 from scoop_msgs.srv import CaptureObservation
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_perception.conversions import (
     depth_from_image,
     intrinsics_from_camera_info,
@@ -47,6 +48,7 @@ from scoop_perception.tray_geometry import valid_depth_mask
 
 MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
 MAX_FUTURE_STAMP_S = 10.0  # images stamped further ahead of this node's clock are dropped
+FRAME_MAX_AGE_S = 5.0  # camera topics older than this make /diagnostics WARN
 
 SENSOR_QOS = {
     "reliable": QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE),
@@ -115,6 +117,7 @@ PARAMETERS = (
         choices=tuple(SENSOR_QOS),
     ),
     Param("frame_id", "str", "", "camera optical frame name; empty = the colour image's frame_id"),
+    *DIAGNOSTIC_PARAMETERS,
 )
 
 
@@ -147,6 +150,16 @@ class CaptureNode(Node):
             self.get_parameter("history_size").value
         )
 
+        self.diagnostics = Diagnostics(self)
+        health = self.diagnostics.health
+        self._frames = {
+            COLOR: health.topic(self.get_parameter("color_topic").value, max_age=FRAME_MAX_AGE_S),
+            DEPTH: health.topic(self.get_parameter("depth_topic").value, max_age=FRAME_MAX_AGE_S),
+        }
+        self._info_watch = health.topic(
+            self.get_parameter("camera_info_topic").value, max_age=FRAME_MAX_AGE_S
+        )
+        health.add_values(self._diagnostic_values)
         sensor_qos = SENSOR_QOS[self.get_parameter("sensor_qos").value]
         sensors = MutuallyExclusiveCallbackGroup()
         self.create_subscription(
@@ -174,16 +187,28 @@ class CaptureNode(Node):
             RGBDObservation, "~/observation", observation_qos(self.get_parameter("history_size").value)
         )
         self.create_service(
-            CaptureObservation, "~/capture", self._on_capture, callback_group=ReentrantCallbackGroup()
+            CaptureObservation,
+            "~/capture",
+            self.diagnostics.timed("~/capture", self._on_capture),
+            callback_group=ReentrantCallbackGroup(),
         )
         self.get_logger().info("serving ~/capture")
 
+    def _diagnostic_values(self) -> list[tuple[str, object]]:
+        """Live values of /diagnostics: the newest pair's age and the observations held."""
+        with self._lock:
+            latest = self._latest
+        pair_age = time.monotonic() - latest[0] if latest is not None else float("inf")
+        return [("newest pair age (s)", pair_age), ("observations held", len(self.history))]
+
     def _on_info(self, msg: CameraInfo) -> None:
+        self._info_watch.tick()
         with self._lock:
             self._info = msg
             self._lock.notify_all()
 
     def _on_image(self, stream: str, msg: Image) -> None:
+        self._frames[stream].tick()
         stamp = stamp_to_seconds(msg.header.stamp)
         ahead = stamp - self.get_clock().now().nanoseconds * 1e-9
         if ahead > MAX_FUTURE_STAMP_S:  # it would expire every real frame behind it (sync max_age)

@@ -13,6 +13,7 @@ from rclpy.node import Node
 
 from scoop_msgs.msg import RGBDObservation
 from scoop_node import Param
+from scoop_node.health import Health
 from scoop_perception.capture_node import observation_qos
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError
@@ -41,11 +42,16 @@ CACHE_PARAMETERS = (  # declared by the nodes that hold an ObservationCache
 class ObservationCache:
     """Subscribes to the capture node's observations and holds the newest ``cache_size``."""
 
-    def __init__(self, node: Node) -> None:
-        """Subscribe on ``node``, which has declared :data:`CACHE_PARAMETERS`."""
+    def __init__(self, node: Node, health: Health | None = None) -> None:
+        """Subscribe on ``node``, which has declared :data:`CACHE_PARAMETERS`; arrivals are
+        ticked on ``health``'s watch of the topic (not required: observations come on request)."""
         self._node = node
         self.store: ObservationStore[Observation] = ObservationStore(node.get_parameter("cache_size").value)
         self._lock = threading.Lock()
+        topic = node.get_parameter("observation_topic").value
+        self._watch = health.topic(topic, required=False) if health is not None else None
+        if health is not None:
+            health.add_values(lambda: [("observations cached", len(self.store))])
         node.create_subscription(
             RGBDObservation,
             node.get_parameter("observation_topic").value,
@@ -55,6 +61,8 @@ class ObservationCache:
         )
 
     def _on_observation(self, msg: RGBDObservation) -> None:
+        if self._watch is not None:
+            self._watch.tick()
         try:
             observation = observation_from_msg(msg)
         except PerceptionError as error:

@@ -16,6 +16,7 @@ from rclpy.node import Node
 
 from scoop_msgs.srv import ExtractPatches
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import (
     InvalidDepthError,
@@ -73,6 +74,7 @@ PARAMETERS = (
         range=(0.001, 0.1),
     ),
     Param("max_patches", "int", 20000, "largest number of patches per request", range=(1, 100000)),
+    *DIAGNOSTIC_PARAMETERS,
 )
 
 
@@ -82,12 +84,16 @@ class PatchNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_patches")
         self.params = Parameters(self, PARAMETERS)
-        self.cache = ObservationCache(self)
+        self.diagnostics = Diagnostics(self)
+        self.cache = ObservationCache(self, self.diagnostics.health)
         self._lock = threading.Lock()
         self._extractor: PatchExtractor | None = None
         self._extractor_key: tuple | None = None
         self.create_service(
-            ExtractPatches, "~/extract_patches", self._on_request, callback_group=ReentrantCallbackGroup()
+            ExtractPatches,
+            "~/extract_patches",
+            self.diagnostics.timed("~/extract_patches", self._on_request),
+            callback_group=ReentrantCallbackGroup(),
         )
         self.get_logger().info("serving ~/extract_patches")
 
@@ -155,6 +161,7 @@ class PatchNode(Node):
         flat.frombytes(result.patches.astype("<f4", copy=False).tobytes())
         response.patches = flat
         response.surface_z = array.array("d", result.surface_z.astype(float).tobytes())
+        self.diagnostics.health.set("last request patches", n)
         return response
 
 

@@ -19,6 +19,8 @@ from rclpy.node import Node
 
 from scoop_msgs.srv import CalibrateEmpty, CaptureObservation, MeasureVolume
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
+from scoop_node.health import Level
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError, UnknownObservationError
 from scoop_perception.node_common import CELL_PARAMETERS, pose_parameter, wait_future
@@ -86,6 +88,7 @@ PARAMETERS = (
     Param("calibrate.frames", "int", 3, "depth frames averaged when the request says 0", range=(1, 100)),
     Param("capture_service", "str", "/scoop_capture/capture", "the capture node's service", read_only=True),
     Param("capture_timeout", "float", 10.0, "wait for each capture (s)", range=(0.1, 60.0)),
+    *DIAGNOSTIC_PARAMETERS,
 )
 
 
@@ -99,7 +102,9 @@ class VolumeNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_volume")
         self.params = Parameters(self, PARAMETERS)
-        self.cache = ObservationCache(self)
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.health.set_state(Level.OK, "not calibrated yet (waiting for ~/calibrate_empty)")
+        self.cache = ObservationCache(self, self.diagnostics.health)
         self.reference: EmptyScoopReference | None = None
         self._lock = threading.Lock()
         self._capture = self.create_client(
@@ -108,8 +113,16 @@ class VolumeNode(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         services = ReentrantCallbackGroup()
-        self.create_service(CalibrateEmpty, "~/calibrate_empty", self._on_calibrate, callback_group=services)
-        self.create_service(MeasureVolume, "~/measure", self._on_measure, callback_group=services)
+        timed = self.diagnostics.timed
+        self.create_service(
+            CalibrateEmpty,
+            "~/calibrate_empty",
+            timed("~/calibrate_empty", self._on_calibrate),
+            callback_group=services,
+        )
+        self.create_service(
+            MeasureVolume, "~/measure", timed("~/measure", self._on_measure), callback_group=services
+        )
         self.get_logger().info("serving ~/calibrate_empty and ~/measure")
 
     def opening(self) -> ScoopOpening:
@@ -176,6 +189,9 @@ class VolumeNode(Node):
             return response
         with self._lock:
             self.reference = reference
+        self.diagnostics.health.set_state(
+            Level.OK, f"calibrated ({reference.valid_pixels} pixels from {frames} frame(s))"
+        )
         response.error_code = CalibrateEmpty.Response.SUCCESS
         response.valid_pixels = reference.valid_pixels
         self.get_logger().info(
@@ -212,6 +228,7 @@ class VolumeNode(Node):
             response.error_msg = str(error)
             return response
         response.error_code = MeasureVolume.Response.SUCCESS
+        self.diagnostics.health.set("last volume (m^3)", float(result.volume))
         response.volume = result.volume
         response.valid_pixels = result.valid_pixels
         return response

@@ -27,6 +27,8 @@ from scoop_description import CELL
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
+from scoop_node.health import Level
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
 from scoop_planner.conversions import attempt_from_outcome, attempt_to_outcome
 from scoop_planner.decision import POLICIES, policy_spec
@@ -174,7 +176,9 @@ PARAMETERS = (
         "ExecuteScoop tracking limit, m; 0 = default",
         range=(0.0, 1.0),
     ),
+    *DIAGNOSTIC_PARAMETERS,
 )
+JOINT_STATES_MAX_AGE_S = 2.0  # /joint_states older than this make /diagnostics WARN
 
 
 class MissionNode(Node):
@@ -186,7 +190,13 @@ class MissionNode(Node):
         self._busy = threading.Lock()
         self._active = False
         cfg = self._port_config()
-        self.ports = RosPorts(self, cfg)
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.health.set_state(Level.OK, "idle: waiting for a CollectSample goal")
+        self.ports = RosPorts(
+            self,
+            cfg,
+            joints_watch=self.diagnostics.health.topic(cfg.joint_states, max_age=JOINT_STATES_MAX_AGE_S),
+        )
         self._publisher = self.create_publisher(
             ScoopOutcome,
             OUTCOMES_TOPIC,
@@ -198,7 +208,7 @@ class MissionNode(Node):
             self,
             CollectSample,
             "~/collect_sample",
-            execute_callback=self._execute,
+            execute_callback=self.diagnostics.timed("~/collect_sample", self._execute),
             goal_callback=self._on_goal,
             cancel_callback=lambda _goal: CancelResponse.ACCEPT,
             callback_group=ReentrantCallbackGroup(),  # goal and cancel requests are served during a mission
@@ -381,6 +391,9 @@ class MissionNode(Node):
             )
 
         def feedback(attempt: int, stage: str, last: Attempt | None, best: float) -> None:
+            self.diagnostics.health.set_state(
+                Level.OK, f"mission {mission_id}: attempt {attempt} {stage} (best {best * 1e6:.1f} cm^3)"
+            )
             fb = CollectSample.Feedback()
             fb.attempt = int(attempt)
             fb.stage = stage
@@ -438,6 +451,9 @@ class MissionNode(Node):
         res.best_volume = float(result.best_volume)
         res.record_path = str(path)
         self.get_logger().info(f"mission {mission_id} ended: {result.code.name}: {result.message}")
+        self.diagnostics.health.set_state(
+            Level.OK, f"idle: mission {mission_id} ended {result.code.name} after {result.executed} attempts"
+        )
         if result.code == MissionCode.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.success:

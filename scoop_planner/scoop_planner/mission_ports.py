@@ -34,6 +34,7 @@ from scoop_msgs.srv import (
     ScoreActions,
 )
 from scoop_node.goals import send_goal_once
+from scoop_node.health import TopicWatch
 from scoop_perception import tray_geometry
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError
@@ -153,9 +154,14 @@ class RosPorts:
     """MissionPorts over the graph's services and actions."""
 
     def __init__(
-        self, node: Node, config: PortConfig, should_cancel: Callable[[], bool] = lambda: False
+        self,
+        node: Node,
+        config: PortConfig,
+        should_cancel: Callable[[], bool] = lambda: False,
+        joints_watch: TopicWatch | None = None,
     ) -> None:
         self.node = node
+        self._joints_watch = joints_watch  # ticked for /diagnostics on every joint state
         self.config = config
         self.should_cancel = should_cancel
         self.stop = threading.Event()  # set when the node shuts down: every wait ends at once
@@ -190,6 +196,8 @@ class RosPorts:
             self.node.destroy_client(c)
 
     def _on_joints(self, msg: JointState) -> None:
+        if self._joints_watch is not None:
+            self._joints_watch.tick()
         self._joints = msg
 
     # -- waiting ------------------------------------------------------------------------------

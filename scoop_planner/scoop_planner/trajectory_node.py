@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 from scoop_msgs.msg import ScoopAction
 from scoop_msgs.srv import PlanFirstFeasible, PlanScoopTrajectory, PlanToMeasure
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_planner.cell_geometry import DEFAULT_POSES, DEFAULT_SCOOP_WIDTH, DEFAULT_TRAY_SIZE, CellGeometry
 from scoop_planner.conversions import joints_from_joint_state, trajectory_to_msg
 from scoop_planner.errors import PlannerError
@@ -139,7 +140,9 @@ PARAMETERS = (
         "s a request without start_joints waits for the first /joint_states (just after start-up)",
         range=(0.0, 30.0),
     ),
+    *DIAGNOSTIC_PARAMETERS,
 )
+JOINT_STATES_MAX_AGE_S = 2.0  # /joint_states older than this make /diagnostics WARN
 
 
 class TrajectoryNode(Node):
@@ -152,6 +155,11 @@ class TrajectoryNode(Node):
         self.params = Parameters(self, PARAMETERS, validate=self._check, apply=self._apply)
         self._planner = ScoopTrajectoryPlanner(self._config_from({}))
         self._candidate: tuple[dict, ScoopTrajectoryPlanner] | None = None  # validated, not yet applied
+        self.diagnostics = Diagnostics(self)
+        timed = self.diagnostics.timed
+        self._joints_watch = self.diagnostics.health.topic(
+            self.get_parameter("joint_states_topic").value, max_age=JOINT_STATES_MAX_AGE_S
+        )
         self.create_subscription(
             JointState,
             self.get_parameter("joint_states_topic").value,
@@ -160,18 +168,21 @@ class TrajectoryNode(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.create_service(
-            PlanScoopTrajectory, "~/plan", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
+            PlanScoopTrajectory,
+            "~/plan",
+            timed("~/plan", self._on_plan),
+            callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.create_service(
             PlanFirstFeasible,
             "~/plan_first",
-            self._on_plan_first,
+            timed("~/plan_first", self._on_plan_first),
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.create_service(
             PlanToMeasure,
             "~/plan_to_measure",
-            self._on_plan_to_measure,
+            timed("~/plan_to_measure", self._on_plan_to_measure),
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self.get_logger().info("planning scoop trajectories on ~/plan, ~/plan_first and ~/plan_to_measure")
@@ -229,6 +240,7 @@ class TrajectoryNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _on_joint_state(self, msg: JointState) -> None:
+        self._joints_watch.tick()
         q = joints_from_joint_state(list(msg.name), list(msg.position), JOINT_NAMES)
         if q is not None:
             with self._lock:

@@ -50,6 +50,7 @@ from scoop_description.transforms import matrix_from_pose
 from scoop_msgs.msg import ScoopGroundTruth
 from scoop_msgs.srv import ResetTerrain
 from scoop_node import Param, Parameters, run
+from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_sim import conversions as conv
 from scoop_sim.errors import SimError, UnknownCompositionError, UnknownMaterialError
 from scoop_sim.feedforward import TargetTwistEstimator
@@ -86,6 +87,7 @@ CONTROLLER_PARAMETERS = (  # the FZI cartesian_compliance_controller's names
         )
         for name in STIFFNESS_PARAMS
     ),
+    *DIAGNOSTIC_PARAMETERS,
 )
 
 PARAMETERS = (
@@ -99,6 +101,7 @@ PARAMETERS = (
     Param("camera_rate", "float", 2.0, "Hz, colour+depth+info rate (0 = off)", range=(0.0, 30.0)),
     Param("state_rate", "float", 100.0, "Hz, joint_states, current_pose and wrench rate", range=(1.0, 500.0)),
     Param("camera_frame", "str", "camera_color_optical_frame", "optical frame id", read_only=True),
+    *DIAGNOSTIC_PARAMETERS,
 )
 
 
@@ -132,6 +135,16 @@ class ComplianceControllerNode(Node):
         )
         self.sim = sim
         self.params = Parameters(self, CONTROLLER_PARAMETERS, apply=self._on_stiffness)
+        self.diagnostics = Diagnostics(self)
+        health = self.diagnostics.health
+        # targets come only while a driver streams a scoop: shown, never a warning
+        self._target_watch = health.topic(self.resolve_topic_name("~/target_frame"), required=False)
+        health.add_values(
+            lambda: (
+                [(f"stiffness.{n}", float(self.params[f"stiffness.{n}"])) for n in STIFFNESS_PARAMS]
+                + [("publish_state_feedback", bool(self.params["solver.publish_state_feedback"]))]
+            )
+        )
         self._on_stiffness({})
         self.create_subscription(PoseStamped, "~/target_frame", self._on_target, 10)
         self.pose_pub = self.create_publisher(PoseStamped, "~/current_pose", 10)
@@ -149,25 +162,28 @@ class ComplianceControllerNode(Node):
         rot = [float(self.params[f"stiffness.rot_{a}"]) for a in "xyz"]
         self.sim.set_stiffness(np.array(trans), np.array(rot))
 
+    def _reject(self, why: str) -> None:
+        self.diagnostics.health.error(why)
+        self.get_logger().warning(why, throttle_duration_sec=1.0)
+
     def _on_target(self, msg: PoseStamped) -> None:
+        self._target_watch.tick()
         frame = msg.header.frame_id.lstrip("/")
         if frame != "base_link":
-            self.get_logger().warning(
-                f"rejected target_frame in frame {msg.header.frame_id!r}: targets must be in 'base_link'",
-                throttle_duration_sec=1.0,
+            self._reject(
+                f"rejected target_frame in frame {msg.header.frame_id!r}: targets must be in 'base_link'"
             )
             return
         try:
             T_base_tool = conv.matrix_from_pose_msg(msg.pose)
         except ValueError as e:
-            self.get_logger().warning(f"rejected target_frame: {e}", throttle_duration_sec=1.0)
+            self._reject(f"rejected target_frame: {e}")
             return
         T_tray_tool = self.sim.T_tray_base @ T_base_tool
         why = target_rejection(T_tray_tool, self.shoulder_tray)
         if why is not None:
-            self.get_logger().warning(
-                f"rejected target_frame at {np.round(T_base_tool[:3, 3], 3).tolist()} m in base_link: {why}",
-                throttle_duration_sec=1.0,
+            self._reject(
+                f"rejected target_frame at {np.round(T_base_tool[:3, 3], 3).tolist()} m in base_link: {why}"
             )
             return
         now = self._now()
@@ -199,6 +215,7 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_sim")
         self.params = Parameters(self, PARAMETERS, apply=self._on_set)
+        self.diagnostics = Diagnostics(self)
         g = self.get_parameter
         self.sim = ScoopSim(width=g("width").value, height=g("height").value, seed=g("seed").value)
         if g("terrain_spec").value:
@@ -218,17 +235,36 @@ class SimNode(Node):
         self.truth_pub = self.create_publisher(ScoopGroundTruth, "~/ground_truth", LATCHED)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self._clock_steps = 0  # physics steps since start (terrain resets do not rewind /clock)
-        self.create_service(ResetTerrain, "~/reset_terrain", self._on_reset)
+        self.create_service(
+            ResetTerrain, "~/reset_terrain", self.diagnostics.timed("~/reset_terrain", self._on_reset)
+        )
         self._n_events = 0
         self._published_volume = None
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.time
         self._last_cam = -1e9
         self._last_state = -1e9
+        self._frames_published = 0
+        self._real_time = (time.monotonic(), self.sim.time)  # (wall, sim) at the last report
+        self.diagnostics.health.add_values(self._diagnostic_values)
         self.create_timer(0.005, self._tick)
         self.get_logger().info(
             f"simulating terrain {self.sim.info.terrain_id} ({self.sim.dt * 1000:.0f} ms physics step)"
         )
+
+    def _diagnostic_values(self) -> list[tuple[str, object]]:
+        """Live values of /diagnostics: terrain, simulated time, real-time factor reached."""
+        wall, sim_t = time.monotonic(), self.sim.time
+        wall0, sim0 = self._real_time
+        self._real_time = (wall, sim_t)
+        reached = (sim_t - sim0) / (wall - wall0) if wall > wall0 else float("nan")
+        return [
+            ("terrain", self.sim.info.terrain_id),
+            ("simulated time (s)", float(self._clock_steps * self.sim.dt)),
+            ("real-time factor set", float(self.get_parameter("real_time_factor").value)),
+            ("real-time factor reached", float(reached)),
+            ("camera frames published", self._frames_published),
+        ]
 
     @staticmethod
     def _parse_spec(text: str) -> dict:
@@ -308,10 +344,9 @@ class SimNode(Node):
             try:
                 self.sim.step(steps)
             except Exception as e:
-                self.get_logger().error(
-                    f"physics step failed ({type(e).__name__}: {e}); the arm holds its last valid pose",
-                    throttle_duration_sec=1.0,
-                )
+                why = f"physics step failed ({type(e).__name__}: {e}); the arm holds its last valid pose"
+                self.diagnostics.health.error(why)
+                self.get_logger().error(why, throttle_duration_sec=1.0)
                 self.sim.recover()
             self._clock_steps += steps
             ns = round(self._clock_steps * self.sim.dt * 1e9)
@@ -344,6 +379,7 @@ class SimNode(Node):
                 rgb, depth = self.sim.render()
                 self.rgb_pub.publish(conv.rgb_to_image(rgb, header))
                 self.depth_pub.publish(conv.depth_to_image_mm(depth, header))
+                self._frames_published += 1
             self.info_pub.publish(
                 conv.camera_info(self.sim.intrinsics, self.sim.width, self.sim.height, header)
             )
