@@ -1,18 +1,31 @@
 """The whole simulated graph (scoop_bringup/config/sim_mission.yaml) running sampling missions.
 
 - A mission with a small budget returns a result whose every attempt is both on
-  /scoop/outcomes and in the mission's MCAP record.
+  /scoop/outcomes and in the mission's MCAP record, with its stage times; meanwhile
+  /diagnostics carries a status of every node of the graph, and each decision publishes what
+  the planner believed: the posterior images and the markers in the tray frame, the planned
+  scoop as a JointTrajectory (base_link) whose points are the trajectory the arm driver
+  executed (its /diagnostics names the executed joint path by digest) and its tool path.
 - Killing the mission node mid-mission (SIGKILL) and restarting it loses no outcome: the
   same goal resumes the mission from its record.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
+import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Path
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
+from scoop_arm_driver.conversions import trajectory_digest
 from scoop_bringup.testing import (
     get_result,
     reset_test_terrain,
@@ -22,6 +35,8 @@ from scoop_bringup.testing import (
 )
 from scoop_msgs.action import CollectSample
 from scoop_msgs.msg import ScoopOutcome
+from scoop_planner.conversions import float_image_values
+from scoop_planner.mission import STAGES
 from scoop_planner.mission_record import read_record
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -53,6 +68,33 @@ class Outcomes:
         raise TimeoutError(f"{len(self.got)} of {n} outcomes within {timeout} s")
 
 
+class Topic:
+    """Every message of one topic, received in the test's node (latched publishers are caught up)."""
+
+    def __init__(self, node, msg_type, name: str, latched: bool = False) -> None:
+        self.got: list = []
+        self.lock = threading.Lock()
+        qos = QoSProfile(
+            depth=100,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        )
+        node.create_subscription(msg_type, name, self._on, qos)
+
+    def _on(self, msg) -> None:
+        with self.lock:
+            self.got.append(msg)
+
+    def all(self) -> list:
+        with self.lock:
+            return list(self.got)
+
+
+def _graph_node_names(nodes) -> set[str]:
+    """The ROS node names of the graph's entries, with the simulator's compliance controller."""
+    return {n.get("name", n["executable"]) for n in nodes} | {"cartesian_compliance_controller"}
+
+
 def _prepare(ros_node, seed):
     reset_test_terrain(ros_node, seed)  # the mission node calibrates the empty scoop itself
 
@@ -75,6 +117,18 @@ def _goal(mission_id, budget):
 def test_mission_outcomes_are_on_the_topic_and_in_the_record(graph, ros_node, tmp_path):
     nodes, base_dir = _graph_spec(tmp_path)
     outcomes = Outcomes(ros_node)
+    diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics")
+    views = {
+        name: Topic(ros_node, msg_type, f"/scoop_mission/{name}", latched=True)
+        for name, msg_type in (
+            ("posterior/ucb", Image),
+            ("posterior/mean/raw", Image),
+            ("posterior/std/raw", Image),
+            ("decision_markers", MarkerArray),
+            ("planned_trajectory", JointTrajectory),
+            ("planned_path", Path),
+        )
+    }
     graph.start(nodes, base_dir=base_dir)
     _prepare(ros_node, seed=11)
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=120)
@@ -94,6 +148,84 @@ def test_mission_outcomes_are_on_the_topic_and_in_the_record(graph, ros_node, tm
     assert [o.attempt for o in got] == [o.attempt for o in rec.outcomes] == [1, 2]
     assert [o.volume for o in got] == [o.volume for o in rec.outcomes] == [o.volume for o in res.outcomes]
     assert sorted(rec.patches) == [1, 2]  # each scoop's support patch is recorded
+    # Stage times: every stage of every executed attempt in the result, all but the record time
+    # on the topic (it ends after the outcome is published) and in the record (noted after it).
+    for o, published, recorded in zip(res.outcomes, got, rec.outcomes, strict=True):
+        times = [getattr(o.stage_times, s) for s in STAGES]
+        assert all(math.isfinite(t) and t >= 0 for t in times), times
+        assert (
+            math.isnan(published.stage_times.record)
+            and published.stage_times.execute == o.stage_times.execute
+        )
+        assert recorded.stage_times == o.stage_times
+    _check_diagnostics(diagnostics, _graph_node_names(nodes))
+    _check_views(views, diagnostics, policy=_policy())
+
+
+def _check_diagnostics(diagnostics: Topic, names: set[str]) -> None:
+    """/diagnostics carried a status of every node, each with its node's name and values."""
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        seen = {s.name for a in diagnostics.all() for s in a.status}
+        if names <= seen:
+            break
+        time.sleep(0.2)
+    seen = {s.name: s for a in diagnostics.all() for s in a.status}
+    assert names <= set(seen), f"no /diagnostics status from {sorted(names - set(seen))}"
+    for name in names:
+        status = seen[name]
+        keys = {kv.key for kv in status.values}
+        assert status.hardware_id.endswith(name) and status.message and {"state", "last error"} <= keys, (
+            status
+        )
+    scorer = {kv.key: kv.value for kv in seen["scoop_scorer"].values}
+    assert scorer["default model id"] and int(scorer["~/score_actions requests"]) >= 2
+    driver = {kv.key: kv.value for kv in seen["scoop_arm_driver"].values}
+    assert (
+        float(driver["default force limit (N)"]) > 0
+        and "/force_torque_sensor_broadcaster/wrench age (s)" in driver
+    )
+    capture = {kv.key for kv in seen["scoop_capture"].values}
+    assert "/camera/camera/color/image_raw age (s)" in capture
+
+
+def _check_views(views: dict[str, Topic], diagnostics: Topic, policy: str) -> None:
+    """Each decision's posterior images and markers in the tray frame; each planned scoop as a
+    JointTrajectory in base_link whose joint path is the one the arm driver executed."""
+    trajectories = views["planned_trajectory"].all()
+    assert len(trajectories) >= 2, len(trajectories)  # one per attempt
+    for name in ("posterior/ucb", "posterior/mean/raw", "posterior/std/raw", "decision_markers"):
+        msgs = views[name].all()
+        assert msgs, f"nothing on /scoop_mission/{name}"
+        frames = (
+            {m.header.frame_id for m in msgs}
+            if name != "decision_markers"
+            else {mk.header.frame_id for m in msgs for mk in m.markers}
+        )
+        assert frames == {"tray"}, (name, frames)
+    ucb = views["posterior/ucb"].all()[-1]
+    assert ucb.encoding == "rgb8" and ucb.width > ucb.height > 0
+    mean = float_image_values(views["posterior/mean/raw"].all()[-1])
+    assert mean.shape == (12, 15) and np.isfinite(mean).any()
+    if policy == "codega-ucb":
+        assert np.nanmax(float_image_values(views["posterior/std/raw"].all()[-1])) > 0
+    markers = views["decision_markers"].all()[-1].markers
+    assert {"chosen", "candidates", "attempts"} <= {m.ns for m in markers}  # the 2nd decision shows attempt 1
+    executed = {
+        kv.value
+        for a in diagnostics.all()
+        for s in a.status
+        if s.name == "scoop_arm_driver"
+        for kv in s.values
+        if kv.key == "last trajectory joints sha256"
+    }
+    paths = views["planned_path"].all()
+    for jt, path in zip(trajectories, paths, strict=True):
+        assert jt.header.frame_id == "base_link" and path.header.frame_id == "base_link"
+        assert len(jt.joint_names) == 6 and len(jt.points) == len(path.poses) > 10
+        assert trajectory_digest([p.positions for p in jt.points]) in executed
+        times = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in jt.points]
+        assert times == sorted(times) and times[0] == 0.0
 
 
 def test_killed_mission_node_loses_no_outcome(graph, ros_node, tmp_path):

@@ -61,6 +61,7 @@ from scoop_arm_driver.conversions import (
     pose_msg,
     pose_stamped,
     schedule_from_trajectory,
+    trajectory_digest,
 )
 from scoop_arm_driver.errors import ArmDriverError
 from scoop_arm_driver.limit_monitor import LimitMonitor
@@ -532,6 +533,10 @@ class ArmDriverNode(Node):
             except ArmDriverError as exc:
                 raise _Abort(R.INVALID_TRAJECTORY, str(exc)) from exc
             self._goal_force_limit = float(monitor.max_force)
+            health = self.diagnostics.health
+            health.set("last trajectory joints sha256", trajectory_digest(goal.trajectory.joint_positions))
+            health.set("last trajectory samples", len(schedule.poses))
+            health.set("last trajectory duration (s)", float(schedule.time_from_start[-1]))
             self.get_logger().info(
                 f"executing a trajectory of {len(schedule.poses)} poses ({schedule.time_from_start[-1]:.1f} s), "
                 f"stiffness {goal.stiffness}"

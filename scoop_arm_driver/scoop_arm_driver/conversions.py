@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 from geometry_msgs.msg import Pose, PoseStamped, WrenchStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -16,7 +18,16 @@ __all__ = [
     "pose_msg",
     "pose_stamped",
     "schedule_from_trajectory",
+    "trajectory_digest",
 ]
+
+
+def trajectory_digest(joint_positions) -> str:
+    """The first 16 hex digits of the sha256 of a joint path's positions (rad) as float64 little
+    endian, row after row: names the trajectory a driver executes, e.g. on /diagnostics, so it
+    can be matched with a planned trajectory_msgs/JointTrajectory."""
+    flat = np.ascontiguousarray(np.asarray(joint_positions, dtype="<f8").ravel())
+    return hashlib.sha256(flat.tobytes()).hexdigest()[:16]
 
 
 def schedule_from_trajectory(msg: ScoopTrajectory, base_frame: str) -> StreamSchedule:

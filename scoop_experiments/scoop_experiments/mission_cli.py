@@ -40,9 +40,10 @@ from scoop_msgs.srv import CaptureObservation, ResetTerrain
 from scoop_node.goals import send_goal_once
 from scoop_perception.conversions import observation_from_msg
 from scoop_perception.tray_geometry import tray_to_pixel
+from scoop_planner.conversions import stage_times_from_msg
 from scoop_planner.decision import POLICIES
 from scoop_planner.errors import PlannerError
-from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, MissionCode
+from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, STAGES, MissionCode, format_stage_times
 from scoop_planner.mission_record import new_mission_id, validate_mission_id
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3)
@@ -149,6 +150,26 @@ def format_attempt(o) -> str:
         f"predicted {o.predicted_mean * 1e6:6.1f} +- {o.predicted_std * 1e6:5.1f} cm^3 | "
         f"measured {o.volume * 1e6:6.1f} cm^3{' >= B' if o.reached_threshold else ''}{status}"
     )
+
+
+def format_stages(o) -> str:
+    """The stage-time line printed under an attempt (stages the outcome lacks are left out)."""
+    return "             stages: " + format_stage_times(stage_times_from_msg(o.stage_times))
+
+
+def stage_table(outcomes: list) -> str:
+    """Every attempt's stage times (s) as a table, one row per attempt and a median row."""
+    rows = [stage_times_from_msg(o.stage_times) for o in outcomes]
+    lines = ["attempt " + " ".join(f"{s:>8}" for s in STAGES)]
+    for o, times in zip(outcomes, rows, strict=True):
+        lines.append(
+            f"{o.attempt:7d} " + " ".join(f"{times[s]:8.2f}" if s in times else f"{'-':>8}" for s in STAGES)
+        )
+    medians = {
+        s: float(np.median([t[s] for t in rows if s in t])) for s in STAGES if any(s in t for t in rows)
+    }
+    lines.append(" median " + " ".join(f"{medians[s]:8.2f}" if s in medians else f"{'-':>8}" for s in STAGES))
+    return "\n".join(lines)
 
 
 def mission_id_arg(text: str) -> str:
@@ -387,6 +408,7 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
                     return
                 printed.add(key)
                 print(format_attempt(msg), flush=True)
+                print(format_stages(msg), flush=True)
 
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
@@ -451,6 +473,8 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             f"[mission] wall time {wall:.0f} s from goal to result"
             f"{f' ({wall / r.attempts:.0f} s per attempt)' if r.attempts else ''}"
         )
+        if r.outcomes:
+            print(f"[mission] stage times, s:\n{stage_table(list(r.outcomes))}", flush=True)
         title = (
             f"{f'{composition}: ' + ', '.join(materials) if materials else 'the tray as it was'} | "
             f"{args.policy}, B = {args.threshold * 1e6:.0f} cm$^3$ | "
@@ -469,7 +493,8 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             "outcomes": [
                 {"attempt": o.attempt, "x": o.action.x, "y": o.action.y, "yaw": o.action.yaw,
                  "depth": o.action.depth, "stiffness": o.action.stiffness, "predicted_mean": o.predicted_mean,
-                 "predicted_std": o.predicted_std, "volume": o.volume, "error_code": o.error_code}
+                 "predicted_std": o.predicted_std, "volume": o.volume, "error_code": o.error_code,
+                 "stage_times": stage_times_from_msg(o.stage_times)}
                 for o in r.outcomes
             ],
         }  # fmt: skip

@@ -150,3 +150,22 @@ def test_keep_terrain_resets_nothing_and_a_default_run_resets_the_simulator(caps
 
     assert mission_cli.prepare_terrain(parser().parse_args([]), fail) is None
     assert "no such material" in capsys.readouterr().out
+
+
+def test_every_attempt_prints_its_stage_times_and_the_result_a_table_with_medians():
+    from scoop_msgs.msg import ScoopOutcome
+
+    outcomes = []
+    for n, execute in ((1, 8.0), (2, 6.0), (3, 7.0)):
+        o = ScoopOutcome(attempt=n)
+        for stage in mission_cli.STAGES:
+            setattr(o.stage_times, stage, 0.5)
+        o.stage_times.execute = execute
+        outcomes.append(o)
+    outcomes[2].stage_times.record = math.nan  # as published: recorded after the message was made
+    line = mission_cli.format_stages(outcomes[2])
+    assert "observe 0.50 s" in line and "record" not in line.split("total")[0]
+    table = mission_cli.stage_table(outcomes).splitlines()
+    assert table[0].split() == ["attempt", *mission_cli.STAGES]
+    assert table[3].split()[-1] == "-"  # attempt 3's record time unknown
+    assert table[-1].split()[0] == "median" and table[-1].split()[6] == "7.00"

@@ -22,3 +22,4 @@ float64 threshold_volume     # m^3, the mission's required volume B
 bool reached_threshold       # volume >= threshold_volume
 uint16 error_code            # one of the constants above
 string error_msg             # empty on SUCCESS, otherwise a sentence saying what went wrong
+StageTimes stage_times       # s per stage of this attempt (NaN: not run; see StageTimes.msg)

@@ -52,6 +52,8 @@ from scoop_planner.vol_max import HeightMap, SweptVolumeModel, swept_intersectio
 DEFAULT_MAX_ATTEMPTS = 20
 MAX_THRESHOLD_VOLUME = 1.0  # m^3: above what any tray holds (the cell's is 0.9 x 0.6 x 0.2 m)
 MAX_GAMMA = 100.0  # the largest UCB weight a goal may ask for (as the node's default_gamma)
+# The stages of an attempt, in order (Attempt.timings keys; scoop_msgs/StageTimes fields).
+STAGES = ("observe", "patches", "score", "rank", "plan", "execute", "measure", "record")
 
 
 class StageError(PlannerError):
@@ -164,7 +166,8 @@ class ExecutionReport:
 
 @dataclass
 class Attempt:
-    """One attempt's outcome (the fields of ScoopOutcome, plus stage timings in s)."""
+    """One attempt's outcome: the fields of ScoopOutcome, with ``timings`` its stage times in s
+    (keys :data:`STAGES`; a stage the attempt did not reach is missing)."""
 
     attempt: int
     observation_id: str
@@ -187,6 +190,38 @@ class Attempt:
     def uses_budget(self) -> bool:
         """Every outcome but a planning failure used an attempt of the budget."""
         return self.error_code != OutcomeCode.PLANNING_FAILED
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One attempt's decision, as the mission's ``decided`` hook sees it (before the scoop runs).
+
+    Attributes:
+        attempt: the attempt number.
+        grid: the action grid; ``ranking``: its ranking (acquisition, mean, std per action).
+        index, rank: the chosen action's grid index and rank (the best-ranked if none planned).
+        surface: (P,) terrain height at the grid's starts, m (tray frame).
+        plan: the plan of the chosen action (the ports' object), None if none planned.
+        earlier: every outcome of the mission before this attempt.
+    """
+
+    attempt: int
+    grid: ActionGrid
+    ranking: Ranking
+    index: int
+    rank: int
+    surface: np.ndarray
+    plan: Any
+    earlier: list[Attempt]
+
+
+def format_stage_times(timings: dict[str, float]) -> str:
+    """One attempt's stage times as a line, in stage order: ``observe 0.41 s, patches 0.12 s, ...,
+    total 9.80 s (outside execute 1.22 s)``; stages not in ``timings`` are left out."""
+    parts = [f"{stage} {timings[stage]:.2f} s" for stage in STAGES if stage in timings]
+    total = sum(timings.get(stage, 0.0) for stage in STAGES)
+    overhead = total - timings.get("execute", 0.0)
+    return ", ".join([*parts, f"total {total:.2f} s (outside execute {overhead:.2f} s)"])
 
 
 class MissionPorts(Protocol):
@@ -309,6 +344,10 @@ class Mission:
             ``ports.recover()`` (where the ports have it) before the first scoop of a resumed one.
         rng: the random policy's generator; default: seeded from the mission id (so a mission's
             random order depends on nothing but its id).
+        recorded: called with each outcome once it is recorded, its ``timings["record"]`` set
+            (the record time is known only then; the node notes it in the record).
+        decided: called with each attempt's :class:`Decision` once planning ended, before the
+            scoop runs (the node publishes what the planner believed); not timed in any stage.
     """
 
     def __init__(
@@ -328,6 +367,8 @@ class Mission:
         clock: Callable[[], int] = time.time_ns,
         calibrate: bool = False,
         rng: np.random.Generator | None = None,
+        recorded: Callable[[Attempt], None] | None = None,
+        decided: Callable[[Decision], None] | None = None,
     ) -> None:
         if len(grid) == 0:
             raise PlannerError("the action grid is empty: check the grid parameters and the tray margin")
@@ -353,6 +394,8 @@ class Mission:
         self.clock = clock
         self.calibrate = calibrate
         self.rng = rng if rng is not None else np.random.default_rng(_id_seed(goal.mission_id))
+        self.recorded = recorded
+        self.decided = decided
 
     # ------------------------------------------------------------------------------------------
     @property
@@ -409,15 +452,23 @@ class Mission:
             f"(best {self._best():.3e} m^3)",
         )
 
-    def _rank(self, observation: Observation) -> tuple[Ranking, np.ndarray, np.ndarray | None]:
-        """Ranking, (P,) surface z at the starts, and (P, C, H, W) patches (None for vol-max)."""
+    def _rank(
+        self, observation: Observation, timings: dict[str, float]
+    ) -> tuple[Ranking, np.ndarray, np.ndarray | None]:
+        """Ranking, (P,) surface z at the starts, and (P, C, H, W) patches (None for vol-max);
+        the patches, score and rank stages' times (s) go into ``timings``."""
+        t = time.perf_counter()
         if self.spec.uses_model:
             patches = self.ports.extract_patches(observation, self.grid)
+            timings["patches"] = time.perf_counter() - t
             if self.should_cancel():
                 raise StageError(MissionCode.CANCELED, f"cancelled after {self.executed} attempts")
             self._stage("scoring")
             support = self.support if self.spec.adaptive else SupportSet.empty()
+            t = time.perf_counter()
             post = self.ports.score(observation, patches, self.grid, support)
+            timings["score"] = time.perf_counter() - t
+            t = time.perf_counter()
             n = len(self.grid)
             if np.shape(post.mean) != (n,) or np.shape(post.std) != (n,):
                 raise StageError(
@@ -432,15 +483,25 @@ class Mission:
                 )
             except PlannerError as err:
                 raise StageError(MissionCode.SCORING_FAILED, str(err)) from err
+            timings["rank"] = time.perf_counter() - t
             return ranking, surface, np.asarray(patches.patches)
         height_map = self.ports.height_map(observation)
-        self._stage("scoring")
         surface = height_map.sample(self.grid.start_x, self.grid.start_y)
+        timings["patches"] = time.perf_counter() - t
+        self._stage("scoring")
+        t = time.perf_counter()
         if self.spec.acquisition == "random":
             eligible = np.isfinite(surface)[self.grid.patch_index]
-            return rank_actions(self.spec.name, eligible=eligible, rng=self.rng), surface, None
+            timings["score"] = 0.0
+            ranking = rank_actions(self.spec.name, eligible=eligible, rng=self.rng)
+            timings["rank"] = time.perf_counter() - t
+            return ranking, surface, None
         swept = swept_intersection(self.grid, height_map, self.swept_model)
-        return rank_actions(self.spec.name, swept_volume=swept), surface, None
+        timings["score"] = time.perf_counter() - t
+        t = time.perf_counter()
+        ranking = rank_actions(self.spec.name, swept_volume=swept)
+        timings["rank"] = time.perf_counter() - t
+        return ranking, surface, None
 
     def _attempt(self) -> MissionResult | None:
         n = self.executed + 1
@@ -451,9 +512,7 @@ class Mission:
         timings["observe"] = time.perf_counter() - t0
         if self.should_cancel():
             return self._result(MissionCode.CANCELED, f"cancelled after {self.executed} attempts")
-        t = time.perf_counter()
-        ranking, surface, patches = self._rank(observation)
-        timings["decide"] = time.perf_counter() - t
+        ranking, surface, patches = self._rank(observation, timings)
         if ranking.order.size == 0:
             raise StageError(MissionCode.PLANNING_FAILED, "no action of the grid lies on known terrain")
         if self.should_cancel():
@@ -491,6 +550,8 @@ class Mission:
         timings["plan"] = time.perf_counter() - t
         if plan is None:  # report the best-ranked action
             index, rank = ranking.best(0), 0
+        if self.decided is not None:
+            self.decided(Decision(n, self.grid, ranking, index, rank, surface, plan, list(self.attempts)))
         outcome = self._outcome(n, observation, ranking, index, rank, surface, timings)
         if plan is None:
             counts = {c: failures.count(c) for c in sorted(set(failures))}
@@ -585,10 +646,14 @@ class Mission:
         """Record the outcome; a RECORD_FAILED result if that fails, else None."""
         outcome.stamp_ns = self.clock()
         self.attempts.append(outcome)
+        t = time.perf_counter()
         try:
             self.record(outcome, patch)
         except Exception as err:
             return self._result(
                 MissionCode.RECORD_FAILED, f"attempt {outcome.attempt} could not be recorded: {err}"
             )
+        outcome.timings["record"] = time.perf_counter() - t
+        if self.recorded is not None:
+            self.recorded(outcome)
         return None

@@ -1,7 +1,17 @@
 """Node /scoop_mission: the CollectSample action server, the mission stacks' entry point.
 
 Serves ``~/collect_sample`` (scoop_msgs/action/CollectSample) and publishes every outcome on
-``/scoop/outcomes`` (scoop_msgs/msg/ScoopOutcome). One mission at a time (a second goal is
+``/scoop/outcomes`` (scoop_msgs/msg/ScoopOutcome, with the attempt's stage times).
+
+What the planner believes, at each decision (latched: reliable, transient local, depth 1;
+``view.*`` parameters switch them off):
+- ``~/posterior/{ucb,mean,std}`` (sensor_msgs/Image rgb8, frame ``tray``) and
+  ``~/posterior/{ucb,mean,std}/raw`` (32FC1, m^3): per grid (x, y) cell, the best action's
+  acquisition and its mean and std; row 0 = largest y, column 0 = smallest x (seen from above);
+- ``~/decision_markers`` (visualization_msgs/MarkerArray, frame ``tray``): the chosen action,
+  the top-k candidates and every earlier attempt coloured by its measured volume;
+- ``~/planned_trajectory`` (trajectory_msgs/JointTrajectory) and ``~/planned_path``
+  (nav_msgs/Path), frame ``base_link``: the planned scoop the arm driver is sent. One mission at a time (a second goal is
 rejected while one runs). Each outcome is appended to the mission's MCAP record
 (``<record_dir>/<mission_id>.mcap``, fsync'd) before it is published and before the next
 decision. A goal naming a mission id that has a record resumes that mission: its attempts
@@ -18,10 +28,14 @@ import threading
 from pathlib import Path
 
 import numpy as np
+from nav_msgs.msg import Path as PathMsg
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from scoop_description import CELL
 from scoop_msgs.action import CollectSample
@@ -30,10 +44,26 @@ from scoop_node import Param, Parameters, run
 from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_node.health import Level
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
-from scoop_planner.conversions import attempt_from_outcome, attempt_to_outcome
+from scoop_planner.conversions import (
+    attempt_from_outcome,
+    attempt_to_outcome,
+    decision_markers,
+    float_image,
+    joint_trajectory_from_plan,
+    rgb8_image,
+    tool_path_from_plan,
+)
 from scoop_planner.decision import POLICIES, policy_spec
 from scoop_planner.errors import PlannerError
-from scoop_planner.mission import Attempt, Mission, MissionCode, MissionResult, validate_goal
+from scoop_planner.mission import (
+    Attempt,
+    Decision,
+    Mission,
+    MissionCode,
+    MissionResult,
+    format_stage_times,
+    validate_goal,
+)
 from scoop_planner.mission_ports import PortConfig, RosPorts
 from scoop_planner.mission_record import (
     MissionRecordWriter,
@@ -44,8 +74,10 @@ from scoop_planner.mission_record import (
     record_path,
     validate_mission_id,
 )
+from scoop_planner.views import colour_map, posterior_maps, top_candidates
 
 OUTCOMES_TOPIC = "/scoop/outcomes"
+TRAY_FRAME = "tray"
 _DEFAULT_PORTS = PortConfig()
 _DEFAULT_GRID = GridSpec()
 
@@ -176,8 +208,32 @@ PARAMETERS = (
         "ExecuteScoop tracking limit, m; 0 = default",
         range=(0.0, 1.0),
     ),
+    Param(
+        "view.posterior",
+        "bool",
+        True,
+        "publish each decision's posterior over the grid as images in the tray frame: ~/posterior/<ucb|mean|std> "
+        "(rgb8, colour ramp between the map's min and max) and ~/posterior/<ucb|mean|std>/raw (32FC1, m^3)",
+    ),
+    Param(
+        "view.markers",
+        "bool",
+        True,
+        "publish each decision's chosen action, top-k candidates and earlier attempts as ~/decision_markers "
+        "(visualization_msgs/MarkerArray, tray frame)",
+    ),
+    Param(
+        "view.trajectory",
+        "bool",
+        True,
+        "publish each planned scoop as ~/planned_trajectory (trajectory_msgs/JointTrajectory) and its tool "
+        "path as ~/planned_path (nav_msgs/Path), base_link frame",
+    ),
+    Param("view.top_k", "int", 10, "candidates drawn besides the chosen action", range=(0, 200)),
+    Param("view.cell_px", "int", 16, "pixels per grid cell of the rgb8 posterior images", range=(1, 128)),
     *DIAGNOSTIC_PARAMETERS,
 )
+POSTERIOR_LAYERS = ("ucb", "mean", "std")
 JOINT_STATES_MAX_AGE_S = 2.0  # /joint_states older than this make /diagnostics WARN
 
 
@@ -204,6 +260,17 @@ class MissionNode(Node):
                 depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
             ),
         )
+        latched = QoSProfile(  # the last decision stays visible to a viewer that connects later
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self._posterior_pubs = {
+            (layer, kind): self.create_publisher(Image, f"~/posterior/{layer}{suffix}", latched)
+            for layer in POSTERIOR_LAYERS
+            for kind, suffix in (("rgb", ""), ("raw", "/raw"))
+        }
+        self._markers_pub = self.create_publisher(MarkerArray, "~/decision_markers", latched)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, "~/planned_trajectory", latched)
+        self._path_pub = self.create_publisher(PathMsg, "~/planned_path", latched)
         self._server = ActionServer(
             self,
             CollectSample,
@@ -390,6 +457,12 @@ class MissionNode(Node):
                 f"measured {attempt.volume * 1e6:.1f} cm^3 (code {int(attempt.error_code)}) {attempt.error_msg}"
             )
 
+        def recorded(attempt: Attempt) -> None:
+            writer.note_times(attempt.attempt, {"record": attempt.timings["record"]})
+            stages = format_stage_times(attempt.timings)
+            self.diagnostics.health.set("last attempt", f"{attempt.attempt}: {stages}")
+            log.info(f"[{mission_id}] attempt {attempt.attempt} stages: {stages}")
+
         def feedback(attempt: int, stage: str, last: Attempt | None, best: float) -> None:
             self.diagnostics.health.set_state(
                 Level.OK, f"mission {mission_id}: attempt {attempt} {stage} (best {best * 1e6:.1f} cm^3)"
@@ -421,6 +494,8 @@ class MissionNode(Node):
             max_screen_tries=int(self.get_parameter("max_screen_tries").value),
             batch_planning=bool(self.get_parameter("screen_plans").value),
             calibrate=bool(self.get_parameter("calibrate_on_start").value),
+            recorded=recorded,
+            decided=lambda d: self._publish_decision(d, goal.threshold_volume),
         )
         log.info(
             f"mission {mission_id}: B = {goal.threshold_volume * 1e6:.1f} cm^3, budget {goal.max_attempts}, "
@@ -437,6 +512,44 @@ class MissionNode(Node):
             except Exception as err:
                 log.error(f"closing the record {path}: {err}")
         return self._finish(goal_handle, result, mission_id, path)
+
+    def _publish_decision(self, d: Decision, threshold_volume: float) -> None:
+        """What the planner believed at this decision, on the view topics the parameters switch
+        on; a view that fails is logged and reported on /diagnostics, the mission goes on."""
+        try:
+            self._publish_views(d, threshold_volume)
+        except Exception as err:
+            why = f"publishing the views of attempt {d.attempt} failed: {type(err).__name__}: {err}"
+            self.diagnostics.health.error(why)
+            self.get_logger().error(why)
+
+    def _publish_views(self, d: Decision, threshold_volume: float) -> None:
+        stamp = self.get_clock().now().to_msg()
+        if self.get_parameter("view.posterior").value:
+            maps = posterior_maps(d.grid, d.ranking)
+            cell_px = int(self.get_parameter("view.cell_px").value)
+            for layer, values in zip(POSTERIOR_LAYERS, (maps.acquisition, maps.mean, maps.std), strict=True):
+                self._posterior_pubs[(layer, "rgb")].publish(
+                    rgb8_image(colour_map(values, cell_px), TRAY_FRAME, stamp)
+                )
+                self._posterior_pubs[(layer, "raw")].publish(float_image(values, TRAY_FRAME, stamp))
+        if self.get_parameter("view.markers").value:
+
+            def action(index: int) -> tuple[float, float, float, float, float]:
+                x, y, yaw, depth, _stiffness = d.grid.action(index)
+                return x, y, yaw, depth, float(d.surface[d.grid.patch_index[index]])
+
+            k = int(self.get_parameter("view.top_k").value)
+            others = [i for i in top_candidates(d.grid, d.ranking, k + 1) if i != d.index][:k]
+            chosen = action(d.index) if d.plan is not None else None
+            self._markers_pub.publish(
+                decision_markers(
+                    chosen, [action(i) for i in others], d.earlier, threshold_volume, TRAY_FRAME, stamp
+                )
+            )
+        if self.get_parameter("view.trajectory").value and d.plan is not None:
+            self._trajectory_pub.publish(joint_trajectory_from_plan(d.plan))
+            self._path_pub.publish(tool_path_from_plan(d.plan))
 
     def _finish(
         self, goal_handle, result: MissionResult, mission_id: str, path: Path

@@ -11,7 +11,13 @@ the mission makes its next decision:
 - ``/scoop/outcomes`` (scoop_msgs/msg/ScoopOutcome): the outcome as published.
 
 Both messages of an attempt carry the attempt number as the MCAP message ``sequence`` and
-the same log time. Mission-level facts (id, threshold, policy, gamma) are an MCAP metadata
+the same log time. The outcome carries the attempt's stage times (``stage_times``) but for
+the record stage itself, which ends after the outcome is written: it follows as an MCAP
+metadata record ``scoop_attempt_times`` (``attempt``, ``record`` in s; outside the checksum,
+it is timing, not data), and ``read_record`` puts it into the outcome. Records written before
+ScoopOutcome had ``stage_times`` stay readable: every message is decoded with the definition
+stored in its file (their stage times read as NaN), and resuming such a record keeps its
+old messages under a channel of their old definition beside the new one. Mission-level facts (id, threshold, policy, gamma) are an MCAP metadata
 record ``scoop_mission``. Messages are CDR-encoded with the message definitions stored in
 the file (any MCAP/rosbag2 reader decodes them); encoding uses mcap-ros2-support's
 serializer, which produces the bytes rclpy's serializer does (checked by the tests).
@@ -38,8 +44,10 @@ from __future__ import annotations
 
 import array
 import hashlib
+import math
 import os
 import re
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,20 +55,22 @@ from typing import Any
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
-from scoop_msgs.msg import ScoopOutcome
+from scoop_msgs.msg import ScoopOutcome, StageTimes
 from scoop_planner.errors import PlannerError
 
 OUTCOME_TOPIC = "/scoop/outcomes"
 SUPPORT_TOPIC = "/scoop/support_patches"
 METADATA_NAME = "scoop_mission"
 ATTEMPT_METADATA = "scoop_attempt"  # per attempt: {"attempt": n, "sha256": hex}
+TIMES_METADATA = "scoop_attempt_times"  # per attempt, after it is recorded: {"attempt": n, "record": s}
+STAGE_FIELDS = tuple(StageTimes.get_fields_and_field_types())
 _MISSION_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 
 
@@ -129,25 +139,36 @@ def message_definition(msg_class: type) -> tuple[str, str]:
 
 
 class _Codec:
-    """CDR encoder/decoder of one message class, from its definition text."""
+    """CDR encoder/decoder of one message class, from a definition text (default: the installed one).
 
-    def __init__(self, msg_class: type) -> None:
+    Decoding with the definition a file was written with reads records of an older definition:
+    fields that definition lacks keep the message's defaults and are named in ``missing``.
+    """
+
+    def __init__(self, msg_class: type, schema: tuple[str, str] | None = None) -> None:
         self.msg_class = msg_class
-        self.schema_name, self.schema_text = message_definition(msg_class)
+        self.schema_name, self.schema_text = schema or message_definition(msg_class)
         self._encode = serialize_dynamic(self.schema_name, self.schema_text)[self.schema_name]
         self._decode = generate_dynamic(self.schema_name, self.schema_text)[self.schema_name]
 
     def encode(self, msg: Any) -> bytes:
         return self._encode(msg)
 
-    def decode(self, data: bytes) -> Any:
-        return _to_rosidl(self._decode(data), self.msg_class)
+    def decode(self, data: bytes, missing: list[str] | None = None) -> Any:
+        """The rosidl message of ``data``; top-level fields absent from the definition are
+        appended to ``missing``."""
+        return _to_rosidl(self._decode(data), self.msg_class, missing)
 
 
-def _to_rosidl(decoded: Any, msg_class: type) -> Any:
-    """A rosidl message of ``msg_class`` filled from a decoded mcap_ros2 message."""
+def _to_rosidl(decoded: Any, msg_class: type, missing: list[str] | None = None) -> Any:
+    """A rosidl message of ``msg_class`` filled from a decoded mcap_ros2 message (fields the
+    decoded message lacks keep their defaults; their names go to ``missing``)."""
     msg = msg_class()
     for name, type_name in msg_class.get_fields_and_field_types().items():
+        if not hasattr(decoded, name):
+            if missing is not None:
+                missing.append(name)
+            continue
         value = getattr(decoded, name)
         inner = re.sub(r"^sequence<([^,>]+).*>$", r"\1", type_name)
         if "/" in inner:
@@ -166,14 +187,50 @@ def _to_rosidl(decoded: Any, msg_class: type) -> Any:
     return msg
 
 
-_CODECS: dict[type, _Codec] = {}
+def definition_fields(text: str) -> dict[str, list[str]]:
+    """The fields of every message in a ros2msg definition with dependencies: ``""`` for the
+    root and ``pkg/msg/Name`` for each dependency -> ["type name", ...] in order (comments,
+    blank lines and constants left out)."""
+    out: dict[str, list[str]] = {"": []}
+    current = ""
+    for raw in text.splitlines():
+        if raw.startswith("MSG: "):
+            current = raw[5:].strip()
+            out[current] = []
+            continue
+        line = raw.split("#", 1)[0].strip()
+        if not line or set(line) == {"="}:
+            continue
+        parts = line.split()
+        if len(parts) < 2 or "=" in parts[1] or (len(parts) > 2 and parts[2].startswith("=")):
+            continue  # a constant (TYPE NAME=VALUE), not a field
+        out[current].append(" ".join(parts[:2]))
+    return out
 
 
-def codec(msg_class: type) -> _Codec:
-    """The cached codec of a message class."""
-    if msg_class not in _CODECS:
-        _CODECS[msg_class] = _Codec(msg_class)
-    return _CODECS[msg_class]
+def older_definition_problem(file_text: str, installed_text: str) -> str:
+    """ "" if a file's definition is the installed one or an older one of it (the same fields in
+    the same order, possibly fewer at the end of the root message; dependencies unchanged),
+    else what differs. Comments may differ (they do between versions)."""
+    old, new = definition_fields(file_text), definition_fields(installed_text)
+    if not old[""] or old[""] != new[""][: len(old[""])]:
+        return "its fields are not the installed message's (nor an older version's)"
+    for name, fields in old.items():
+        if name and name in new and new[name] != fields:
+            return f"its {name} differs from the installed one"
+    return ""
+
+
+_CODECS: dict[tuple[type, str | None], _Codec] = {}
+
+
+def codec(msg_class: type, schema: tuple[str, str] | None = None) -> _Codec:
+    """The cached codec of a message class, for a (schema name, definition text) read from a
+    file, or (None) for the installed definition."""
+    key = (msg_class, None if schema is None else schema[1])
+    if key not in _CODECS:
+        _CODECS[key] = _Codec(msg_class, schema)
+    return _CODECS[key]
 
 
 def patch_to_message(patch: np.ndarray) -> Float32MultiArray:
@@ -266,7 +323,9 @@ class _Attempt:
     """The raw records of one attempt: its messages (topic -> Message) and its checksum record."""
 
     messages: dict[str, Message] = field(default_factory=dict)
+    schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic -> (name, ros2msg text)
     checksum: str = ""
+    times: dict[str, str] = field(default_factory=dict)  # TIMES_METADATA (stage -> s, as text)
     size: int = 0  # bytes of its records in the file
 
 
@@ -281,7 +340,8 @@ class _RawRecord:
 
 def _raw_records(path: Path) -> _RawRecord:
     """The attempts and metadata of a possibly cut-off MCAP file, as stored."""
-    channels: dict[int, str] = {}
+    schemas: dict[int, tuple[str, str]] = {}
+    channels: dict[int, tuple[str, int]] = {}  # id -> (topic, schema id)
     attempts: dict[int, _Attempt] = {}
     metadata: dict[str, str] = {}
     truncated = False
@@ -293,11 +353,16 @@ def _raw_records(path: Path) -> _RawRecord:
         try:
             for record in StreamReader(stream, skip_magic=False).records:
                 length, position = stream.tell() - position, stream.tell()
-                if isinstance(record, Channel):
-                    channels[record.id] = record.topic
+                if isinstance(record, Schema):
+                    schemas[record.id] = (record.name, record.data.decode("utf-8", "replace"))
+                elif isinstance(record, Channel):
+                    channels[record.id] = (record.topic, record.schema_id)
                 elif isinstance(record, Message) and record.channel_id in channels:
                     a = attempts.setdefault(int(record.sequence), _Attempt())
-                    a.messages[channels[record.channel_id]] = record
+                    topic, schema_id = channels[record.channel_id]
+                    a.messages[topic] = record
+                    if schema_id in schemas:
+                        a.schemas[topic] = schemas[schema_id]
                     a.size += length
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata.update(record.metadata)
@@ -308,7 +373,14 @@ def _raw_records(path: Path) -> _RawRecord:
                         continue
                     a.checksum = record.metadata.get("sha256", "")
                     a.size += length
-        except (McapError, EOFError, ValueError, IndexError, OSError) as exc:
+                elif isinstance(record, Metadata) and record.name == TIMES_METADATA:
+                    try:
+                        a = attempts.setdefault(int(record.metadata.get("attempt", "")), _Attempt())
+                    except ValueError:
+                        continue
+                    a.times = {k: v for k, v in record.metadata.items() if k != "attempt"}
+                    a.size += length
+        except (McapError, EOFError, ValueError, IndexError, OSError, struct.error) as exc:
             if not attempts and not metadata and size > 8:
                 # Nothing readable at all: not a mission record.
                 raise RecordError(
@@ -373,6 +445,36 @@ def _verified(raw: _RawRecord, path: Path, mission_id: str | None) -> list[tuple
     return good
 
 
+def _file_codec(a: _Attempt, topic: str, msg_class: type) -> _Codec:
+    """The codec of an attempt's message: the installed definition, or the older one its file
+    stores (RecordError if the stored one is neither: a damaged or foreign record)."""
+    schema = a.schemas.get(topic)
+    installed = codec(msg_class)
+    if schema is None or schema[1] == installed.schema_text:
+        return installed
+    if why := older_definition_problem(schema[1], installed.schema_text):
+        raise RecordError(f"its {topic} message definition ({schema[0]}) is unusable: {why}")
+    return codec(msg_class, schema)
+
+
+def _decode_outcome(a: _Attempt) -> ScoopOutcome:
+    """An attempt's outcome, decoded with the definition its file stores (records written
+    before ScoopOutcome had stage_times read with every stage time NaN), its record time
+    from the attempt's TIMES_METADATA."""
+    missing: list[str] = []
+    outcome = _file_codec(a, OUTCOME_TOPIC, ScoopOutcome).decode(a.messages[OUTCOME_TOPIC].data, missing)
+    if "stage_times" in missing:
+        for stage in STAGE_FIELDS:
+            setattr(outcome.stage_times, stage, math.nan)
+    for stage, text in a.times.items():
+        if stage in STAGE_FIELDS:
+            try:
+                setattr(outcome.stage_times, stage, float(text))
+            except ValueError:
+                continue
+    return outcome
+
+
 def read_record(path: str | os.PathLike, mission_id: str | None = None) -> RecordedMission:
     """Read and verify a mission record (see the module's Integrity); outcomes in attempt order.
 
@@ -385,13 +487,13 @@ def read_record(path: str | os.PathLike, mission_id: str | None = None) -> Recor
     raw = _raw_records(path)
     header = {k: v for k, v in raw.metadata.items() if k != "sha256"}
     out = RecordedMission(metadata=header, truncated=raw.truncated)
-    outcome_codec, patch_codec = codec(ScoopOutcome), codec(Float32MultiArray)
     for n, a in _verified(raw, path, mission_id):
         try:
-            outcome = outcome_codec.decode(a.messages[OUTCOME_TOPIC].data)
+            outcome = _decode_outcome(a)
             if SUPPORT_TOPIC in a.messages:
+                patch_codec = _file_codec(a, SUPPORT_TOPIC, Float32MultiArray)
                 out.patches[n] = patch_from_message(patch_codec.decode(a.messages[SUPPORT_TOPIC].data))
-        except (ValueError, TypeError, IndexError, AssertionError, RecordError) as exc:
+        except Exception as exc:  # any decoding failure is a damaged record, named by its attempt
             raise RecordError(
                 f"{path}: attempt {n} cannot be decoded ({exc}): the record is damaged"
             ) from exc
@@ -432,27 +534,56 @@ class MissionRecordWriter:
                 self._file, use_chunking=False, compression=CompressionType.NONE, use_statistics=True
             )
             self._writer.start(profile="ros2", library="scoop_planner.mission_record")
-            self._channels: dict[str, int] = {}
-            for topic, msg_class in ((SUPPORT_TOPIC, Float32MultiArray), (OUTCOME_TOPIC, ScoopOutcome)):
-                c = codec(msg_class)
-                schema_id = self._writer.register_schema(c.schema_name, "ros2msg", c.schema_text.encode())
-                self._channels[topic] = self._writer.register_channel(topic, "cdr", schema_id)
+            self._channels: dict[tuple[str, str], int] = {}  # (topic, definition text) -> channel id
+            self._classes = {SUPPORT_TOPIC: Float32MultiArray, OUTCOME_TOPIC: ScoopOutcome}
+            for topic in self._classes:
+                self._channel(topic)
             if meta:
                 header = {k: str(v) for k, v in meta.items() if k != "sha256"}
                 self._writer.add_metadata(METADATA_NAME, {**header, "sha256": header_checksum(header)})
             for n, attempt in previous:  # verified attempts only, each with its checksum
                 for topic in (SUPPORT_TOPIC, OUTCOME_TOPIC):
                     rec = attempt.messages.get(topic)
-                    if rec is not None:
+                    if rec is not None:  # under the definition it was written with (its bytes, its checksum)
                         self._writer.add_message(
-                            self._channels[topic], rec.log_time, rec.data, rec.publish_time, rec.sequence
+                            self._channel(topic, attempt.schemas.get(topic)),
+                            rec.log_time,
+                            rec.data,
+                            rec.publish_time,
+                            rec.sequence,
                         )
                 self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(n), "sha256": attempt.checksum})
+                if attempt.times:
+                    self._writer.add_metadata(TIMES_METADATA, {"attempt": str(n), **attempt.times})
             self._sync()
             os.replace(tmp, self.path)
         except OSError as exc:
             raise RecordError(f"cannot write the mission record {self.path}: {exc}") from exc
         self._closed = False
+
+    def _channel(self, topic: str, schema: tuple[str, str] | None = None) -> int:
+        """The channel of ``topic`` under a definition (default: the installed one), registered once.
+
+        A resumed record written before a message definition changed keeps its old messages
+        under a channel of their own definition: same topic, two channels, every message
+        decodable by any MCAP reader."""
+        c = codec(self._classes[topic]) if schema is None else None
+        name, text = (c.schema_name, c.schema_text) if c is not None else schema
+        if (topic, text) not in self._channels:
+            schema_id = self._writer.register_schema(name, "ros2msg", text.encode())
+            self._channels[(topic, text)] = self._writer.register_channel(topic, "cdr", schema_id)
+        return self._channels[(topic, text)]
+
+    def note_times(self, attempt: int, times: dict[str, float]) -> None:
+        """Note stage times (s) of a recorded attempt known only after its outcome was written
+        (its record time); on disk with the next append or the close, not fsync'd now."""
+        if self._closed:
+            raise RecordError(f"the record {self.path} is closed")
+        entries = {k: repr(float(v)) for k, v in times.items() if k in STAGE_FIELDS}
+        try:
+            self._writer.add_metadata(TIMES_METADATA, {"attempt": str(int(attempt)), **entries})
+        except OSError as exc:
+            raise RecordError(f"cannot append to the mission record {self.path}: {exc}") from exc
 
     def _sync(self) -> None:
         self._file.flush()
@@ -473,9 +604,9 @@ class MissionRecordWriter:
             patch_data = b""
             if patch is not None:
                 patch_data = codec(Float32MultiArray).encode(patch_to_message(patch))
-                self._writer.add_message(self._channels[SUPPORT_TOPIC], stamp, patch_data, stamp, seq)
+                self._writer.add_message(self._channel(SUPPORT_TOPIC), stamp, patch_data, stamp, seq)
             data = codec(ScoopOutcome).encode(outcome)
-            self._writer.add_message(self._channels[OUTCOME_TOPIC], stamp, data, stamp, seq)
+            self._writer.add_message(self._channel(OUTCOME_TOPIC), stamp, data, stamp, seq)
             checksum = attempt_checksum(self.mission_id, seq, patch_data, data)
             self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(seq), "sha256": checksum})
             self._sync()

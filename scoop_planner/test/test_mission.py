@@ -9,6 +9,7 @@ from scoop_perception.observation import Observation
 from scoop_planner.action_grid import GridSpec, build_grid
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import (
+    STAGES,
     ExecutionReport,
     Mission,
     MissionCode,
@@ -17,6 +18,7 @@ from scoop_planner.mission import (
     PlanResult,
     Posterior,
     StageError,
+    format_stage_times,
     validate_goal,
 )
 from scoop_planner.vol_max import HeightMap
@@ -422,3 +424,37 @@ def test_random_policy_is_seeded_uses_no_model_and_draws_anew_each_attempt():
     other = FakeWorld(good=set(), lure=0)
     _result, recorded = run(other, policy="random", budget=4, rng=np.random.default_rng(6))
     assert [r[0].action for r in recorded] != orders[0]
+
+
+def test_every_attempt_times_each_stage_and_the_record_time_follows_the_record():
+    world = FakeWorld(lure=0)
+    after_record = []
+
+    def recorded(attempt):
+        after_record.append((attempt.attempt, dict(attempt.timings)))
+
+    result, _ = run(world, budget=2, recorded=recorded)
+    assert [a.attempt for a in result.attempts] == [1, 2]
+    for attempt in result.attempts:
+        assert set(attempt.timings) == set(STAGES)
+        assert all(v >= 0.0 for v in attempt.timings.values())
+    # the record callback sees the outcome before its record time exists; the hook after it does
+    assert [n for n, _ in after_record] == [1, 2]
+    assert all("record" in times for _, times in after_record)
+    line = format_stage_times(result.attempts[0].timings)
+    assert line.startswith("observe ") and "record " in line and "outside execute" in line
+
+
+def test_vol_max_times_its_height_map_as_patches_and_a_planning_failure_stops_before_execute():
+    world = FakeWorld()
+    result, _ = run(world, policy="vol-max", budget=1)
+    assert set(result.attempts[0].timings) == set(STAGES)
+    world = FakeWorld()
+    world.plan_fail.add("all")
+    result, _ = run(world, budget=1, batch_planning=False)
+    assert set(result.attempts[0].timings) == {"observe", "patches", "score", "rank", "plan", "record"}
+
+
+def test_format_stage_times_counts_the_overhead_outside_execute():
+    line = format_stage_times({"observe": 0.5, "execute": 8.0, "measure": 0.25})
+    assert line == "observe 0.50 s, execute 8.00 s, measure 0.25 s, total 8.75 s (outside execute 0.75 s)"

@@ -1,4 +1,7 @@
+import math
+import pathlib
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -6,9 +9,11 @@ import pytest
 from scoop_msgs.msg import ScoopOutcome
 from scoop_planner.mission_record import (
     OUTCOME_TOPIC,
+    STAGE_FIELDS,
     MissionRecordWriter,
     RecordError,
     codec,
+    older_definition_problem,
     read_record,
     record_path,
     validate_mission_id,
@@ -204,3 +209,70 @@ def test_graph_parameters_in_the_header_bind_a_resume():
         "grid.x_count: 20 -> 10",
         "models.greedy: '' -> 'm'",
     ]
+
+
+OLD_RECORD = pathlib.Path(__file__).parent / "data" / "old-outcome-schema.mcap"  # written before stage_times
+
+
+def test_a_record_from_before_stage_times_reads_with_nan_stage_times(tmp_path):
+    rec = read_record(OLD_RECORD, "old")
+    assert [o.attempt for o in rec.outcomes] == [1, 2]
+    assert [o.volume for o in rec.outcomes] == [3e-5, 5e-5] and rec.outcomes[0].observation_id == "obs-1"
+    assert all(math.isnan(getattr(o.stage_times, s)) for o in rec.outcomes for s in STAGE_FIELDS)
+    np.testing.assert_array_equal(rec.patches[1], np.arange(12, dtype=np.float32).reshape(1, 3, 4))
+    assert sorted(rec.patches) == [1]
+
+
+def test_resuming_an_old_record_keeps_its_messages_under_their_definition_beside_the_new(tmp_path):
+    path = tmp_path / "old.mcap"
+    shutil.copy(OLD_RECORD, path)
+    new = outcome(3, 7e-5, "old")
+    new.stage_times.observe, new.stage_times.execute, new.stage_times.record = 0.5, 8.0, math.nan
+    with MissionRecordWriter(path, {"mission_id": "old"}) as w:
+        w.append(new, patch(3))
+        w.note_times(3, {"record": 0.02})
+    rec = read_record(path, "old")
+    assert [o.attempt for o in rec.outcomes] == [1, 2, 3]
+    assert math.isnan(rec.outcomes[0].stage_times.observe)
+    times = rec.outcomes[2].stage_times
+    assert (times.observe, times.execute, times.record) == (0.5, 8.0, 0.02)
+    # any MCAP reader decodes every message with its own channel's definition
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as f:
+        decoded = [
+            (channel.topic, msg.attempt if channel.topic == OUTCOME_TOPIC else None)
+            for _schema, channel, _m, msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages()
+        ]
+    assert [a for t, a in decoded if t == OUTCOME_TOPIC] == [1, 2, 3]
+
+
+def test_the_record_time_noted_after_an_append_is_read_back(tmp_path):
+    path = record_path(tmp_path, "t1")
+    o = outcome(1, 1e-5, "t1")
+    o.stage_times.record = math.nan
+    w = MissionRecordWriter(path, {"mission_id": "t1"})
+    w.append(o, patch(1))
+    w.note_times(1, {"record": 0.031, "unknown": 1.0})
+    w.append(outcome(2, 2e-5, "t1"), None)  # the note is on disk with the next append
+    assert read_record(path, "t1").outcomes[0].stage_times.record == 0.031
+    w.close()
+    with MissionRecordWriter(path, {"mission_id": "t1"}):  # a resume copies the note
+        pass
+    assert read_record(path, "t1").outcomes[0].stage_times.record == 0.031
+
+
+def test_an_older_definition_is_accepted_but_a_changed_field_is_not():
+    installed = codec(ScoopOutcome).schema_text
+    older = installed.replace("StageTimes stage_times", "# no stage times yet", 1)
+    assert older_definition_problem(older, installed) == ""
+    assert older_definition_problem(installed.replace("# m^3", "# cubic metres"), installed) == ""
+    assert "fields" in older_definition_problem(
+        installed.replace("float64 volume", "float32 volume", 1), installed
+    )
+    assert "differs" in older_definition_problem(
+        installed.replace("uint32 nanosec", "int64 nanosec"), installed
+    )
