@@ -101,7 +101,13 @@ class FakeGraph:
 
     def plan_first(self, req, res):
         res.index, res.planned = 0, 1
-        res.trajectory.time_from_start = [0.0, 1.0]
+        t = res.trajectory
+        t.header.frame_id, t.tool_frame = "base_link", "scoop_tip"
+        t.joint_names = [f"joint_{i}" for i in range(6)]
+        t.time_from_start = [0.0, 1.0]
+        t.joint_positions = [0.1 * i for i in range(12)]
+        t.tool_poses = [0.4, 0.1, 0.2, 0.0, 0.0, 0.0, 1.0] * 2
+        t.phase = bytes([0, 1])
         return res
 
     def execute(self, goal_handle):
@@ -279,3 +285,60 @@ def test_killed_mission_node_resumes_from_its_record_without_losing_an_outcome(g
     assert attempts[: len(recorded_before)] == recorded_before
     # The first decision after the restart saw every support sample recorded before the crash.
     assert fake.support_sizes[scores_before] == len(recorded_before)
+
+
+def test_each_decision_is_published_as_views_until_their_parameters_switch_them_off(
+    graph, ros_node, tmp_path
+):
+    from nav_msgs.msg import Path
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Image
+    from trajectory_msgs.msg import JointTrajectory
+    from visualization_msgs.msg import MarkerArray
+
+    from scoop_bringup.testing import call, wait_for_service
+
+    FakeGraph(ros_node, volumes=[1e-5] * 4)
+    qos = QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    got: dict[str, list] = {}
+    for name, msg_type in (
+        ("posterior/ucb", Image),
+        ("posterior/ucb/raw", Image),
+        ("posterior/mean/raw", Image),
+        ("posterior/std", Image),
+        ("decision_markers", MarkerArray),
+        ("planned_trajectory", JointTrajectory),
+        ("planned_path", Path),
+    ):
+        got[name] = []
+        ros_node.create_subscription(msg_type, f"/scoop_mission/{name}", got[name].append, qos)
+    start_mission_node(graph, tmp_path, **{"view.top_k": 3})
+    client = wait_for_action(ros_node, CollectSample, ACTION, timeout=30)
+    res = get_result(send_goal(client, goal("m-views", budget=1)), timeout=60).result
+    assert res.attempts == 1
+    wait_until(lambda: all(got.values()), 10)
+    raw = got["posterior/ucb/raw"][-1]
+    assert (raw.header.frame_id, raw.encoding, raw.height, raw.width) == ("tray", "32FC1", 2, 3)
+    assert got["posterior/std"][-1].encoding == "rgb8"
+    markers = got["decision_markers"][-1].markers
+    assert [m.ns for m in markers[1:]] == ["chosen", "candidates", "candidates", "candidates"]
+    jt = got["planned_trajectory"][-1]
+    assert jt.header.frame_id == "base_link" and [list(p.positions) for p in jt.points] == [
+        [0.1 * i for i in range(6)],
+        [0.1 * i for i in range(6, 12)],
+    ]
+    assert len(got["planned_path"][-1].poses) == 2
+    setter = wait_for_service(ros_node, SetParameters, "/scoop_mission/set_parameters")
+    off = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False)
+    names = ("view.posterior", "view.markers", "view.trajectory")
+    answers = call(setter, SetParameters.Request(parameters=[Parameter(name=n, value=off) for n in names]))
+    assert all(r.successful for r in answers.results)
+    before = {k: len(v) for k, v in got.items()}
+    res = get_result(send_goal(client, goal("m-no-views", budget=1)), timeout=60).result
+    assert res.attempts == 1
+    time.sleep(1.0)
+    assert {k: len(v) for k, v in got.items()} == before
