@@ -19,9 +19,9 @@ from scoop_node.health import Level
 
 
 @pytest.fixture
-def context():
+def context(ros_domain_id):
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=77)
+    rclpy.init(context=ctx, domain_id=ros_domain_id)  # this process's domain, loopback discovery
     yield ctx
     rclpy.try_shutdown(context=ctx)
 
