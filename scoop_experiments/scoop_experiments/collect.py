@@ -7,9 +7,12 @@ novel materials) gets ``--scoops`` random scoops (uniform x, y in the tray, one 
 discarded and another drawn, as in the paper. Every row carries the overhead RGB-D image
 rendered just BEFORE its scoop (the terrain changes as it is scooped) and, in optional columns
 the published dataset lacks, the scoop start in the tray frame (``tray_x``, ``tray_y``) and the
-material it met (``scoop_material``, see ``scoop_material``). Terrains run in
-parallel worker processes; each finished terrain is written atomically to
-``OUT/terrain_XXXX.parquet``, so an interrupted run resumes where it stopped.
+material it met (``scoop_material``, see ``scoop_material``). Terrains are tasks of
+``scoop_experiments.ray_exec``: in this process with ``--workers 1``, on an embedded Ray with
+``--workers N``, on a running cluster with ``--address``; each worker keeps one simulator for
+all its terrains. Each finished terrain is written atomically to ``OUT/terrain_XXXX.parquet``,
+so an interrupted run resumes where it stopped; the rows depend only on ``--seed`` and the
+terrain, never on the workers.
 
 Example: ``nice scoop_collect --db offline --out runs/db/offline --workers 2 --seed 0``
 """
@@ -18,16 +21,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import sys
-import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-from tqdm import tqdm
 
+from scoop_experiments.ray_exec import (
+    ExecError,
+    RunnerSpec,
+    Task,
+    add_arguments,
+    cluster_of,
+    run_tasks,
+)
 from scoop_model.cli_args import int_in
 from scoop_model.dataset import file_metadata, make_row, write_table
 from scoop_model.terrain_plans import TerrainPlan, held_out_plans, offline_plans
@@ -56,24 +64,6 @@ def part_path(out: Path, plan: TerrainPlan) -> Path:
     return out / f"terrain_{plan.terrain_id:04d}.parquet"
 
 
-def done(out: Path, plan: TerrainPlan, scoops: int) -> bool:
-    p = part_path(out, plan)
-    try:
-        return p.is_file() and pq.read_metadata(p).num_rows == scoops
-    except OSError:
-        return False
-
-
-_SIM = None
-
-
-def _sim(width: int, height: int):
-    global _SIM
-    if _SIM is None:
-        _SIM = ScoopSim(width=width, height=height, seed=0)
-    return _SIM
-
-
 def exposed_material(sim, x: float, y: float) -> str | None:
     """The material exposed at the grid cell under tray point (x, y) (the larger share of a mix)."""
 
@@ -90,12 +80,13 @@ def scoop_material(result, exposed: str | None) -> str | None:
     return exposed
 
 
-def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[int, int, float]:
-    """Collect one terrain; returns (terrain_id, scoops, seconds)."""
+def collect_rows(sim: ScoopSim, plan: TerrainPlan, scoops: int, seed: int) -> tuple[list[dict], dict]:
+    """The rows of one terrain (``scoops`` reachable random scoops) and its file metadata.
 
-    plan, scoops, seed, out, width, height = job
-    t0 = time.perf_counter()
-    sim = _sim(width, height)
+    The terrain's seed and the scoop sampler come from (``seed``, terrain id) alone, and
+    ``sim.reset`` rebuilds everything, so the rows do not depend on what ``sim`` ran before.
+    """
+
     terrain_seed = seed * 100_000 + plan.terrain_id
     spec = {"composition": plan.composition.lower(), "materials": list(plan.materials)}
     sim.reset(terrain_seed, spec)
@@ -142,8 +133,46 @@ def collect_terrain(job: tuple[TerrainPlan, int, int, str, int, int]) -> tuple[i
         image = None  # the scoop changed the terrain: render again before the next one
     meta = file_metadata(K, T, yaw_frame="tray")
     meta[b"scoop.sim_terrain_seed"] = str(terrain_seed).encode()
-    write_table(rows, part_path(Path(out), plan), meta)
-    return plan.terrain_id, len(rows), time.perf_counter() - t0
+    return rows, meta
+
+
+@dataclass(frozen=True)
+class TerrainJob:
+    """The payload of one collection task: ``scoops`` scoops on ``plan`` with sampling ``seed``."""
+
+    plan: TerrainPlan
+    scoops: int
+    seed: int
+
+
+class CollectRunner:
+    """One simulator (its MuJoCo model and renderer, ``width`` x ``height`` px), kept for every
+    terrain a worker collects."""
+
+    def __init__(self, width: int, height: int) -> None:
+        self.sim = ScoopSim(width=width, height=height, seed=0)
+
+    def run(self, job: TerrainJob, tmp: Path) -> int:
+        """Collect one terrain into the Parquet file ``tmp``; returns its number of scoops."""
+        rows, meta = collect_rows(self.sim, job.plan, job.scoops, job.seed)
+        write_table(rows, tmp, meta)
+        return len(rows)
+
+
+def terrain_done(task: Task) -> bool:
+    """A collection task is done when its file holds the task's number of scoops."""
+    try:
+        return task.output.is_file() and pq.read_metadata(task.output).num_rows == task.payload.scoops
+    except OSError:
+        return False
+
+
+def collection_tasks(plans: list[TerrainPlan], scoops: int, seed: int, out: Path) -> list[Task]:
+    """One task per terrain (key ``terrain_XXXX``, weight: its scoops)."""
+    return [
+        Task(f"terrain_{p.terrain_id:04d}", TerrainJob(p, scoops, seed), part_path(out, p), weight=scoops)
+        for p in plans
+    ]
 
 
 IMAGE_SIZE = {"width": (64, 1920), "height": (48, 1080)}  # px, as scoop_sim's sim_node camera parameters
@@ -172,7 +201,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--db", required=True, choices=["offline", "test"])
     ap.add_argument("--out", required=True, help="output directory (one Parquet file per terrain)")
     ap.add_argument("--scoops", type=int_in(1, 100_000), default=100, help="scoops per terrain (paper: 100)")
-    ap.add_argument("--workers", type=int_in(1, 256), default=max(1, (os.cpu_count() or 2) - 1))
+    add_arguments(ap, "the terrains")
     ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0, help="plan and sampling seed")
     ap.add_argument(
         "--terrains",
@@ -216,32 +245,33 @@ def main(argv: list[str] | None = None) -> int:
             indent=1,
         )
     )
-    todo = [p for p in plans if not done(out, p, args.scoops)]
+    cluster = cluster_of(args)
+    tasks = collection_tasks(plans, args.scoops, args.seed, out)
     print(
-        f"scoop_collect: {args.db} database, {len(plans)} terrains x {args.scoops} scoops; {len(plans) - len(todo)} already done"
+        f"scoop_collect: {args.db} database, {len(plans)} terrains x {args.scoops} scoops "
+        f"({cluster.describe()})",
+        flush=True,
     )
-    jobs = [(p, args.scoops, args.seed, str(out), args.width, args.height) for p in todo]
-    t0 = time.perf_counter()
-    scoops = 0
-    bar = tqdm(total=len(jobs), desc="terrains", unit="terrain")
-    if args.workers <= 1:
-        results = map(collect_terrain, jobs)
-    else:
-        pool = mp.get_context("spawn").Pool(args.workers)
-        results = pool.imap_unordered(collect_terrain, jobs)
-    for tid, n, dt in results:
-        scoops += n
-        bar.update(1)
-        bar.set_postfix(terrain=tid, s_per_scoop=f"{dt / max(n, 1):.2f}", scoops=scoops)
-    bar.close()
-    if args.workers > 1:
-        pool.close()
-        pool.join()
-    wall = time.perf_counter() - t0
+    try:
+        report = run_tasks(
+            tasks,
+            RunnerSpec(CollectRunner, (args.width, args.height)),
+            cluster,
+            done=terrain_done,
+            unit="scoop",
+            desc="scoops",
+        )
+    except ExecError as exc:
+        print(f"scoop_collect: {exc}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    scoops = sum(report.results.values())
+    wall = report.elapsed_s
     print(
-        f"scoop_collect: {scoops} scoops in {wall:.0f} s ({wall / max(scoops, 1):.2f} s a scoop with {args.workers} workers) -> {out}"
+        f"scoop_collect: {scoops} scoops in {wall:.0f} s ({scoops / max(wall, 1e-9):.2f} scoops/s, "
+        f"{cluster.describe()}) -> {out}"
     )
-    return 0
+    return 0 if report.ok else 1
 
 
 if __name__ == "__main__":
