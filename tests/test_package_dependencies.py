@@ -51,6 +51,7 @@ KEYS = {
     "numpy": "python3-numpy",
     "pyarrow": "python3-pyarrow",
     "pytest": "python3-pytest",
+    "ray": "python3-ray",
     "ruckig": "python3-ruckig",
     "safetensors": "python3-safetensors",
     "scipy": "python3-scipy",

@@ -14,20 +14,25 @@ surfaces).
 
 Seeds: every task (a terrain's B, one trial's terrain, the random policy's order) takes its seed
 from ``task_seed(plan seed, trial seed, terrain, trial, purpose)``, never from a stream shared
-across tasks, so results do not depend on the order, on ``--jobs`` or on resuming, and every
-terrain, Single ones included, changes with ``--plan-seed``. Torch runs one thread per task
+across tasks, so results do not depend on the order, on ``--workers`` / ``--address`` or on
+resuming, and every terrain, Single ones included, changes with ``--plan-seed``. Torch runs one thread per task
 (``SCOOP_CLOSED_LOOP_THREADS`` overrides it; other thread counts may round differently).
 
-Terrains run in ``--jobs`` processes; every finished trial is appended (fsync'd) to
-``OUT.trials/terrain_XX.jsonl`` with the terrain's B and seeds, and a rerun with the same OUT
-resumes from there.
+Tasks of ``scoop_experiments.ray_exec``: a terrain's B, then each (terrain, trial, policy)
+mission; in this process with ``--workers 1``, on an embedded Ray with ``--workers N``, on a
+running cluster with ``--address``; each worker keeps its simulator and model across tasks.
+Every finished task is one file written atomically, ``OUT.trials/terrain_XX/b.json`` (B and
+its seeds) and ``OUT.trials/terrain_XX/trial_K_POLICY.json``; a rerun with the same OUT
+resumes from there (a log ``OUT.trials/terrain_XX.jsonl`` of the former process pool is
+imported first).
 
 Each mission is the mission loop of the mission node (scoop_planner.mission) with in-process
 ports (scoop_experiments.sim_ports). Writes ``scoop_experiments/results/closed_loop.{json,md}``.
 
     scoop_closed_loop [--terrains 15] [--trials 3] [--budget 20] [--b-samples 100]
                       [--policies codega-ucb greedy vol-max random] [--model PATH]
-                      [--greedy-model PATH] [--plan-seed 0] [--trial-seed 0] [--jobs 2] [--out PATH]
+                      [--greedy-model PATH] [--plan-seed 0] [--trial-seed 0] [--workers 2]
+                      [--address ADDR] [--out PATH]
 """
 
 from __future__ import annotations
@@ -35,16 +40,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
+from scoop_experiments.ray_exec import ExecError, RunnerSpec, Task, add_arguments, cluster_of, run_tasks
 from scoop_experiments.sim_ports import SimPorts
 from scoop_experiments.terrains import closed_loop_terrains
 from scoop_model.cli_args import int_in
@@ -244,12 +252,18 @@ def _plan_name(spec: dict) -> str:
 
 
 def _trial_log(out: Path, terrain: int) -> Path:
+    """The trial log of the former process pool (one JSON line per trial), read to resume."""
     return out.parent / f"{out.name}.trials" / f"terrain_{terrain:02d}.jsonl"
 
 
+def _terrain_dir(out: Path, terrain: int) -> Path:
+    """The folder of one terrain's task files: ``b.json`` and ``trial_K_POLICY.json``."""
+    return out.parent / f"{out.name}.trials" / f"terrain_{terrain:02d}"
+
+
 def _load_log(path: Path, b_samples: int, seeds: dict[str, int]) -> tuple[float | None, list[Trial]]:
-    """B and the finished trials recorded for one terrain (a torn last line is ignored); a log
-    of other seeds (``seeds``: plan_seed, trial_seed) or another --b-samples is refused."""
+    """B and the finished trials recorded in a former trial log (a torn last line is ignored);
+    a log of other seeds (``seeds``: plan_seed, trial_seed) or another --b-samples is refused."""
     b, trials = None, []
     if not path.exists():
         return b, trials
@@ -259,104 +273,199 @@ def _load_log(path: Path, b_samples: int, seeds: dict[str, int]) -> tuple[float 
         except json.JSONDecodeError:
             continue
         if "threshold_b" in row:
-            if row["b_samples"] != b_samples:
-                raise SystemExit(
-                    f"{path} holds trials with B from {row['b_samples']} random scoops, not --b-samples "
-                    f"{b_samples}: use another --out or the same --b-samples"
-                )
-            recorded = {k: row.get(k) for k in seeds}
-            if recorded != seeds:
-                raise SystemExit(
-                    f"{path} holds trials of seeds {recorded}, not {seeds}: use another --out or the same seeds"
-                )
+            _check_b(path, row, b_samples, seeds)
             b = float(row["threshold_b"])
         else:
             trials.append(Trial(**row))
     return b, trials
 
 
-def _append(path: Path, row: dict) -> None:
-    """Append one JSON line and fsync it: a crashed or interrupted run resumes after it."""
+def _check_b(path: Path, row: dict, b_samples: int, seeds: dict[str, int]) -> None:
+    """Refuse (SystemExit with a sentence) a recorded B of another --b-samples or other seeds."""
+    if row["b_samples"] != b_samples:
+        raise SystemExit(
+            f"{path} holds trials with B from {row['b_samples']} random scoops, not --b-samples "
+            f"{b_samples}: use another --out or the same --b-samples"
+        )
+    recorded = {k: row.get(k) for k in seeds}
+    if recorded != seeds:
+        raise SystemExit(
+            f"{path} holds trials of seeds {recorded}, not {seeds}: use another --out or the same seeds"
+        )
+
+
+def _write_json(path: Path, row: dict) -> None:
+    """Write one task file atomically (temporary file + rename) and fsync it."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    torn = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
-    with path.open("a") as f:
-        f.write(("\n" if torn else "") + json.dumps(row) + "\n")
+    tmp = path.with_name(f".{path.name}.import.tmp")
+    with tmp.open("w") as f:
+        f.write(json.dumps(row) + "\n")
         f.flush()
         os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
-def run_terrain(ti: int, spec: dict, args: argparse.Namespace) -> list[Trial]:
-    """All trials x policies of one terrain, resuming from and appending to its trial log.
+def _import_log(out: Path, terrain: int, b_samples: int, seeds: dict[str, int]) -> None:
+    """Turn a former ``terrain_XX.jsonl`` log into task files (those not there yet), so a run
+    started before the execution layer resumes."""
+    b, trials = _load_log(_trial_log(out, terrain), b_samples, seeds)
+    folder = _terrain_dir(out, terrain)
+    if b is not None and not (folder / "b.json").exists():
+        _write_json(folder / "b.json", {"threshold_b": b, "b_samples": b_samples, **seeds})
+    for t in trials:
+        if not (folder / _trial_name(t.trial, t.policy)).exists():
+            _write_json(folder / _trial_name(t.trial, t.policy), asdict(t))
 
-    Every seed is ``task_seed(args.plan_seed, args.trial_seed, ti, trial, purpose)``: B from its
-    own terrain and sampling generator, each trial's terrain (the same for every policy) and
-    the random policy's order, so the result is a function of (ti, spec, args) alone.
+
+def _trial_name(trial: int, policy: str) -> str:
+    return f"trial_{trial}_{policy}.json"
+
+
+@dataclass(frozen=True)
+class ThresholdJob:
+    """The payload of a terrain's B task."""
+
+    terrain: int
+    spec: dict
+    plan_seed: int
+    trial_seed: int
+    b_samples: int
+
+
+@dataclass(frozen=True)
+class TrialJob:
+    """The payload of one (terrain, trial, policy) mission."""
+
+    terrain: int
+    spec: dict
+    plan_seed: int
+    trial_seed: int
+    trial: int
+    policy: str
+    threshold: float
+    budget: int
+
+
+class ClosedLoopRunner:
+    """A worker's simulator, action grid and (loaded on first need) scorer, kept for all its tasks.
+
+    Every seed is ``task_seed(plan seed, trial seed, terrain, trial, purpose)``: B from its own
+    terrain and sampling generator, each trial's terrain (the same for every policy) and the
+    random policy's order; ``sim.reset`` rebuilds the terrain, so a task's file is a function of
+    its payload alone, whichever worker ran what before.
     """
-    import torch
 
-    torch.set_num_threads(int(os.environ.get("SCOOP_CLOSED_LOOP_THREADS", "1")))
-    log = _trial_log(Path(args.out), ti)
-    seeds = {"plan_seed": args.plan_seed, "trial_seed": args.trial_seed}
-    b, done = _load_log(log, args.b_samples, seeds)
-    done_keys = {(t.trial, t.policy) for t in done}
-    todo = [(k, p) for k in range(args.trials) for p in args.policies if (k, p) not in done_keys]
-    if not todo:
-        return [t for t in done if t.trial < args.trials and t.policy in args.policies]
-    grid = deployment_grid()
-    scorer, greedy_name = (None, "")
-    if any(POLICIES[p].uses_model for _, p in todo):
-        scorer, greedy_name = load_scorer(args.model, args.greedy_model)
-    sim = ScoopSim()
-    name = _plan_name(spec)
-    if b is None:
+    def __init__(self, model: str, greedy_model: str) -> None:
+        import torch
+
+        torch.set_num_threads(int(os.environ.get("SCOOP_CLOSED_LOOP_THREADS", "1")))
+        self.model, self.greedy_model = model, greedy_model
+        self.sim = ScoopSim()
+        self.grid = deployment_grid()
+        self._scorer: tuple | None = None
+
+    def scorer(self) -> tuple:
+        if self._scorer is None:
+            self._scorer = load_scorer(self.model, self.greedy_model)
+        return self._scorer
+
+    def run(self, job: ThresholdJob | TrialJob, tmp: Path) -> dict:
+        """Run one task and write its JSON file to ``tmp``; returns the row plus a log line."""
+        row = self._threshold(job) if isinstance(job, ThresholdJob) else self._trial(job)
+        volumes = row.pop("_volumes", "")
+        tmp.write_text(json.dumps(row) + "\n")
+        name = _plan_name(job.spec)
+        if isinstance(job, ThresholdJob):
+            line = f"terrain {job.terrain} {name}: B = {row['threshold_b'] * 1e6:.1f} cm^3"
+        else:
+            line = (
+                f"  terrain {job.terrain} trial {job.trial} {job.policy:10s} {row['code']:16s} attempts "
+                f"{row['attempts']:2d} best {row['best_volume'] * 1e6:6.1f} cm^3 [{volumes}] "
+                f"({row['wall_s']:.0f} s)"
+            )
+        return {**row, "line": line}
+
+    def _threshold(self, job: ThresholdJob) -> dict:
         b = threshold_for(
-            sim,
-            spec,
-            task_seed(args.plan_seed, args.trial_seed, ti, 0, SEED_B_TERRAIN),
-            grid,
-            args.b_samples,
-            np.random.default_rng(task_seed(args.plan_seed, args.trial_seed, ti, 0, SEED_B_SAMPLES)),
+            self.sim,
+            job.spec,
+            task_seed(job.plan_seed, job.trial_seed, job.terrain, 0, SEED_B_TERRAIN),
+            self.grid,
+            job.b_samples,
+            np.random.default_rng(task_seed(job.plan_seed, job.trial_seed, job.terrain, 0, SEED_B_SAMPLES)),
         )
-        _append(log, {"threshold_b": b, "b_samples": args.b_samples, **seeds})
-    print(f"terrain {ti} {name}: B = {b * 1e6:.1f} cm^3", flush=True)
-    if not b >= MIN_SCOOPABLE_B:
-        # As the paper leaves out the unscoopable Cardboard Sheet: nothing to reach.
-        print(
-            f"terrain {ti} {name}: not scoopable (B below {MIN_SCOOPABLE_B * 1e6:.0f} cm^3), left out",
-            flush=True,
+        return {
+            "threshold_b": b,
+            "b_samples": job.b_samples,
+            "plan_seed": job.plan_seed,
+            "trial_seed": job.trial_seed,
+        }
+
+    def _trial(self, job: TrialJob) -> dict:
+        seed = partial(task_seed, job.plan_seed, job.trial_seed, job.terrain, job.trial)
+        scorer, greedy_name = self.scorer() if POLICIES[job.policy].uses_model else (None, "")
+        self.sim.reset(seed(SEED_TRIAL_TERRAIN), job.spec)
+        ports = SimPorts(self.sim, scorer, greedy_name if job.policy == "greedy" else "")
+        goal = validate_goal(
+            job.threshold, job.budget, job.policy, -1.0, f"t{job.terrain}-{job.trial}-{job.policy}"
         )
-        return []
-    trials = list(done)
-    for trial, policy in todo:
-        sim.reset(task_seed(args.plan_seed, args.trial_seed, ti, trial, SEED_TRIAL_TERRAIN), spec)
-        model = greedy_name if policy == "greedy" else ""
-        ports = SimPorts(sim, scorer, model)
-        goal = validate_goal(b, args.budget, policy, -1.0, f"t{ti}-{trial}-{policy}")
-        rng = np.random.default_rng(task_seed(args.plan_seed, args.trial_seed, ti, trial, SEED_RANDOM_POLICY))
+        rng = np.random.default_rng(seed(SEED_RANDOM_POLICY))
         t0 = time.perf_counter()
-        result = Mission(goal, grid, ports, lambda a, p: None, rng=rng).run()
-        wall = time.perf_counter() - t0
-        t = Trial(
-            ti,
-            name,
-            trial,
-            policy,
-            b,
+        result = Mission(goal, self.grid, ports, lambda a, p: None, rng=rng).run()
+        trial = Trial(
+            job.terrain,
+            _plan_name(job.spec),
+            job.trial,
+            job.policy,
+            job.threshold,
             result.success,
             result.executed,
             result.best_volume,
             result.code.name,
-            wall,
+            time.perf_counter() - t0,
         )
-        _append(log, asdict(t))
-        trials.append(t)
-        vols = " ".join(f"{a.volume * 1e6:.0f}" for a in result.attempts)
-        print(
-            f"  terrain {ti} trial {trial} {policy:10s} {result.code.name:16s} attempts {result.executed:2d} "
-            f"best {result.best_volume * 1e6:6.1f} cm^3 [{vols}] ({wall:.0f} s)",
-            flush=True,
-        )
-    return [t for t in trials if t.trial < args.trials and t.policy in args.policies]
+        volumes = " ".join(f"{a.volume * 1e6:.0f}" for a in result.attempts)
+        # '_volumes' only feeds the log line; the file holds the Trial.
+        return {**asdict(trial), "_volumes": volumes}
+
+
+def _read(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def closed_loop_tasks(specs: list[dict], args: argparse.Namespace) -> tuple[list[Task], Callable]:
+    """The B task of every terrain and the ``follow`` that adds its trial tasks once B is known
+    (none for a terrain that is not scoopable)."""
+    out = Path(args.out)
+    n_trials = args.trials * len(args.policies)
+
+    def b_task(ti: int, spec: dict) -> Task:
+        job = ThresholdJob(ti, spec, args.plan_seed, args.trial_seed, args.b_samples)
+        return Task(f"terrain_{ti:02d}/B", job, _terrain_dir(out, ti) / "b.json", follow_weight=n_trials)
+
+    def follow(task: Task, result: Any) -> list[Task]:
+        job = task.payload
+        if not isinstance(job, ThresholdJob):
+            return []
+        b = float(_read(task.output)["threshold_b"])
+        name = _plan_name(job.spec)
+        if not b >= MIN_SCOOPABLE_B:
+            # As the paper leaves out the unscoopable Cardboard Sheet: nothing to reach.
+            tqdm.write(
+                f"terrain {job.terrain} {name}: not scoopable (B below {MIN_SCOOPABLE_B * 1e6:.0f} cm^3), left out"
+            )
+            return []
+        return [
+            Task(
+                f"terrain_{job.terrain:02d}/trial_{k}/{p}",
+                TrialJob(job.terrain, job.spec, args.plan_seed, args.trial_seed, k, p, b, args.budget),
+                _terrain_dir(out, job.terrain) / _trial_name(k, p),
+            )
+            for k in range(args.trials)
+            for p in args.policies
+        ]
+
+    return [b_task(ti, spec) for ti, spec in enumerate(specs)], follow
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -385,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--bootstrap-seed", type=int_in(0, 2**31 - 1), default=0, help="seed of the bootstrap intervals"
     )
-    ap.add_argument("--jobs", type=int_in(1, 64), default=1, help="terrains run in parallel processes")
+    add_arguments(ap, "the terrains' B and trial tasks")
     ap.add_argument(
         "--out",
         default=str(RESULTS_DIR / "closed_loop"),
@@ -393,23 +502,47 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
 
-    specs = closed_loop_terrains(args.plan_seed)[: args.terrains]
     t_all = time.perf_counter()
-    trials: list[Trial] = []
-    if args.jobs == 1:
-        for ti, spec in enumerate(specs):
-            trials += run_terrain(ti, spec, args)
-    else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-            futures = [pool.submit(run_terrain, ti, spec, args) for ti, spec in enumerate(specs)]
-            for future in futures:
-                trials += future.result()
-    trials.sort(key=lambda t: (t.terrain, t.trial, list(args.policies).index(t.policy)))
-    ran = {t.terrain for t in trials}
-    left_out = [f"{ti} {_plan_name(s)}" for ti, s in enumerate(specs) if ti not in ran]
-    summary = summarise(trials, args.budget, args.bootstrap_seed)
+    specs = closed_loop_terrains(args.plan_seed)[: args.terrains]
     out = Path(args.out)
+    seeds = {"plan_seed": args.plan_seed, "trial_seed": args.trial_seed}
+    for ti in range(len(specs)):
+        _import_log(out, ti, args.b_samples, seeds)
+        b_file = _terrain_dir(out, ti) / "b.json"
+        if b_file.exists():
+            _check_b(b_file, _read(b_file), args.b_samples, seeds)
+    cluster = cluster_of(args)
+    print(
+        f"scoop_closed_loop: {len(specs)} terrains x {args.trials} trials x {len(args.policies)} policies ({cluster.describe()})",
+        flush=True,
+    )
+    tasks, follow = closed_loop_tasks(specs, args)
+    try:
+        report = run_tasks(
+            tasks,
+            RunnerSpec(ClosedLoopRunner, (args.model, args.greedy_model)),
+            cluster,
+            follow=follow,
+            on_result=lambda task, row: tqdm.write(row["line"]),
+            unit="task",
+            desc="closed loop",
+        )
+    except ExecError as exc:
+        print(f"scoop_closed_loop: {exc}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    trials: list[Trial] = []
+    left_out = []
+    for ti, spec in enumerate(specs):
+        folder = _terrain_dir(out, ti)
+        if (folder / "b.json").exists() and not _read(folder / "b.json")["threshold_b"] >= MIN_SCOOPABLE_B:
+            left_out.append(f"{ti} {_plan_name(spec)}")
+            continue
+        for k in range(args.trials):
+            for p in args.policies:
+                if (folder / _trial_name(k, p)).exists():
+                    trials.append(Trial(**_read(folder / _trial_name(k, p))))
+    summary = summarise(trials, args.budget, args.bootstrap_seed)
     out.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "protocol": vars(args),
@@ -432,7 +565,7 @@ def main(argv: list[str] | None = None) -> int:
     out.with_suffix(".md").write_text(text)
     print(text)
     print(f"results: {out.with_suffix('.json')} and {out.with_suffix('.md')}")
-    return 0
+    return 0 if report.ok else 1
 
 
 if __name__ == "__main__":

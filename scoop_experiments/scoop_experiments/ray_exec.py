@@ -31,8 +31,11 @@ runner leaves no state behind that changes the next task.
 
 from __future__ import annotations
 
+import fcntl
 import os
+import socket
 import statistics
+import struct
 import sys
 import time
 import uuid
@@ -104,7 +107,9 @@ class Report:
     """What a job did: per key the result (``results``), the wall time of its last attempt in
     s (``wall_s``), the error of every failed task (``failed``), the keys skipped as already
     done (``skipped``), how many times each key's output was renamed into place (``writes``)
-    and the job's wall time in s (``elapsed_s``)."""
+    the process id that ran each key (``pids``), on Ray the time from submission to result in s
+    (``latency_s``: the task's wall time plus Ray's overhead) and the job's wall time in s
+    (``elapsed_s``)."""
 
     results: dict[str, Any] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
@@ -112,6 +117,7 @@ class Report:
     skipped: list[str] = field(default_factory=list)
     writes: dict[str, int] = field(default_factory=dict)
     pids: dict[str, int] = field(default_factory=dict)
+    latency_s: dict[str, float] = field(default_factory=dict)
     elapsed_s: float = 0.0
 
     @property
@@ -267,7 +273,7 @@ def run_tasks(
                     continue
                 record(task, outcome)
         else:
-            _run_on_ray(queue, spec, cluster, done, record, fail)
+            _run_on_ray(queue, spec, cluster, done, record, fail, report.latency_s)
     finally:
         bar.close()
         report.elapsed_s = time.perf_counter() - t0
@@ -286,23 +292,29 @@ def _run_on_ray(
     done: Callable[[Task], bool],
     record: Callable[[Task, tuple], None],
     fail: Callable[[Task, BaseException], None],
+    latency: dict[str, float],
 ) -> None:
     """Dispatch the queue over one actor per cluster CPU, one task in flight per actor."""
     import ray
     from ray.exceptions import RayActorError, RayTaskError
 
+    if not queue:  # nothing to run: no cluster to start or join
+        return
     started = connect(cluster)
     try:
-        if not queue:
-            return
         cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         worker = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=TASK_RETRIES)(_Worker)
-        actors = [worker.remote(spec) for _ in range(min(cpus, len(queue)))]
-        idle = deque(actors)
+        actors: list[Any] = []  # made on demand, up to one per CPU
+        idle: deque[Any] = deque()
         inflight: dict[Any, tuple[Any, Task, int]] = {}
+        submitted: dict[str, float] = {}
         while queue or inflight:
-            while queue and idle:
+            while queue and (idle or len(actors) < cpus):
+                if not idle:
+                    actors.append(worker.remote(spec))
+                    idle.append(actors[-1])
                 actor, task = idle.popleft(), queue.popleft()
+                submitted[task.key] = time.perf_counter()
                 inflight[actor.run.remote(task, done)] = (actor, task, 0)
             ready, _ = ray.wait(list(inflight), num_returns=1)
             for ref in ready:
@@ -317,6 +329,7 @@ def _run_on_ray(
                         continue
                     fail(task, exc)
                 else:
+                    latency[task.key] = time.perf_counter() - submitted[task.key]
                     record(task, outcome)
                 idle.append(actor)
             # Follow-up tasks may have joined the queue: loop submits them.
@@ -343,6 +356,19 @@ def connect(cluster: Cluster) -> bool:
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise ExecError(f"cannot join the Ray cluster at {cluster.address}: {exc}") from exc
     return True
+
+
+def bring_up_loopback() -> None:
+    """In a new network namespace (``unshare -n``): bring ``lo`` up and check it is the only
+    interface, so Ray started afterwards binds 127.0.0.1 (tests and benchmarks here keep all
+    traffic on loopback). Raises ``ExecError`` where another interface is present."""
+    siocgifflags, siocsifflags, iff_up = 0x8913, 0x8914, 0x1
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        flags = struct.unpack("16sh", fcntl.ioctl(s, siocgifflags, struct.pack("16sh", b"lo", 0)))[1]
+        fcntl.ioctl(s, siocsifflags, struct.pack("16sh", b"lo", flags | iff_up))
+    names = [name for _, name in socket.if_nameindex()]
+    if names != ["lo"]:
+        raise ExecError(f"not in a loopback-only network namespace (interfaces: {', '.join(names)})")
 
 
 def add_arguments(ap: Any, what: str) -> None:

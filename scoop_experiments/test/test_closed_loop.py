@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow
 
 def test_closed_loop_writes_results_and_resumes(tmp_path) -> None:
     out = tmp_path / "cl"
-    argv = ["--terrains", "1", "--trials", "1", "--budget", "2", "--b-samples", "3"]
+    argv = ["--terrains", "1", "--trials", "1", "--budget", "2", "--b-samples", "3", "--workers", "1"]
     argv += ["--policies", "vol-max", "--out", str(out)]
     assert closed_loop.main(argv) == 0
     first = json.loads(out.with_suffix(".json").read_text())
@@ -26,32 +26,50 @@ def test_closed_loop_writes_results_and_resumes(tmp_path) -> None:
         trial["attempts"] if trial["success"] else 2
     )
     assert "| vol-max | 1 |" in out.with_suffix(".md").read_text()
-    log = out.parent / "cl.trials" / "terrain_00.jsonl"
-    lines = log.read_text().splitlines()
-    assert len(lines) == 2 and "threshold_b" in lines[0]
+    folder = out.parent / "cl.trials" / "terrain_00"
+    assert sorted(f.name for f in folder.iterdir()) == ["b.json", "trial_0_vol-max.json"]
+    files = {f: (f.read_bytes(), f.stat().st_mtime_ns) for f in folder.iterdir()}
 
-    # A rerun finds every trial in the log and runs no scoop: the same trial, the log unchanged.
+    # A rerun finds every task's file and runs no scoop: the same trial, the files untouched.
     assert closed_loop.main(argv) == 0
     assert json.loads(out.with_suffix(".json").read_text())["trials"] == [trial]
-    assert log.read_text().splitlines() == lines
+    assert {f: (f.read_bytes(), f.stat().st_mtime_ns) for f in folder.iterdir()} == files
 
-    # A torn last line (a crash while writing) is ignored and the lost trial is run again.
-    log.write_text(lines[0] + "\n" + lines[1][:25])
+    # A trial lost in a crash (its file missing, a killed attempt's temporary file left) is run
+    # again from its own seeds; the leftover is cleared.
+    (folder / "trial_0_vol-max.json").unlink()
+    (folder / ".trial_0_vol-max.json.dead.tmp").write_text("{")
     assert closed_loop.main(argv) == 0
     assert json.loads(out.with_suffix(".json").read_text())["trials"][0]["attempts"] == trial["attempts"]
-    assert (
-        closed_loop._load_log(log, 3, {"plan_seed": 0, "trial_seed": 0})[1][0].attempts == trial["attempts"]
-    )
+    assert sorted(f.name for f in folder.iterdir()) == ["b.json", "trial_0_vol-max.json"]
     # Another B definition is refused with a sentence.
     with pytest.raises(SystemExit, match="--b-samples"):
         closed_loop.main([*argv[:6], "--b-samples", "4", *argv[8:]])
+
+
+def test_a_log_of_the_former_pool_is_imported_and_resumed(tmp_path) -> None:
+    out = tmp_path / "cl"
+    argv = ["--terrains", "1", "--trials", "1", "--budget", "2", "--b-samples", "3", "--workers", "1"]
+    argv += ["--policies", "vol-max", "--out", str(out)]
+    assert closed_loop.main(argv) == 0
+    folder = out.parent / "cl.trials" / "terrain_00"
+    b, trial = (json.loads((folder / n).read_text()) for n in ("b.json", "trial_0_vol-max.json"))
+    # The same run as the process pool logged it (a torn last line is ignored) ...
+    log = out.parent / "cl.trials" / "terrain_00.jsonl"
+    for f in folder.iterdir():
+        f.unlink()
+    trial["attempts"] = 99  # ... with a mark: resuming must take it from the log, not rerun it
+    log.write_text(json.dumps(b) + "\n" + json.dumps(trial) + "\n" + json.dumps(trial)[:25])
+    assert closed_loop.main(argv) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["trials"][0]["attempts"] == 99
+    assert closed_loop._load_log(log, 3, {"plan_seed": 0, "trial_seed": 0})[1][0].attempts == 99
 
 
 def test_unscoopable_terrain_is_left_out_and_named(tmp_path, monkeypatch) -> None:
     sheet = {"composition": "single", "materials": ["Cardboard Sheet"]}
     monkeypatch.setattr(closed_loop, "closed_loop_terrains", lambda seed=0: [sheet])
     out = tmp_path / "cl"
-    argv = ["--terrains", "1", "--trials", "1", "--budget", "1", "--b-samples", "3"]
+    argv = ["--terrains", "1", "--trials", "1", "--budget", "1", "--b-samples", "3", "--workers", "1"]
     assert closed_loop.main([*argv, "--policies", "vol-max", "--out", str(out)]) == 0
     result = json.loads(out.with_suffix(".json").read_text())
     assert result["trials"] == [] and result["left_out_not_scoopable"] == ["0 single:Cardboard Sheet"]
@@ -106,26 +124,9 @@ def test_bootstrap_intervals_are_seeded_and_bracket_the_estimate() -> None:
     assert 0.0 < lo < 0.5 < hi < 1.0
 
 
-def test_results_do_not_depend_on_jobs_or_reruns(tmp_path) -> None:
-    argv = ["--terrains", "2", "--trials", "1", "--budget", "2", "--b-samples", "3"]
-    argv += ["--policies", "vol-max", "random", "--plan-seed", "3"]
-    results = []
-    for jobs in ("1", "2"):
-        out = tmp_path / f"cl{jobs}"
-        assert closed_loop.main([*argv, "--jobs", jobs, "--out", str(out)]) == 0
-        data = json.loads(out.with_suffix(".json").read_text())
-        for t in data["trials"]:
-            t.pop("wall_s")
-        for s in data["summary"].values():
-            s.pop("avg_wall_s_per_trial")
-        results.append((data["trials"], data["summary"]))
-    assert results[0] == results[1]
-    assert {t["policy"] for t in results[0][0]} == {"vol-max", "random"}
-
-
 @pytest.mark.parametrize(
     "bad",
-    [["--terrains", "0"], ["--terrains", "16"], ["--jobs", "0"], ["--plan-seed", "-1"], ["--trials", "x"]],
+    [["--terrains", "0"], ["--terrains", "16"], ["--workers", "0"], ["--plan-seed", "-1"], ["--trials", "x"]],
 )
 def test_bad_arguments_exit_2(bad, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
