@@ -22,6 +22,7 @@ setup(
             "scoop_closed_loop = scoop_experiments.closed_loop:main",
             "scoop_decision_bench = scoop_experiments.decision_bench:main",
             "scoop_mission = scoop_experiments.mission_cli:main",
+            "scoop_ray_bench = scoop_experiments.ray_bench:main",
         ],
     },
 )

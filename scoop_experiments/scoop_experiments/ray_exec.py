@@ -215,6 +215,7 @@ def run_tasks(
     """
     report = Report()
     seen: set[str] = set()
+    all_tasks: list[Task] = []
     queue: deque[Task] = deque()
     t0 = time.perf_counter()
     bar = tqdm(total=0, desc=desc, unit=unit, disable=quiet, file=sys.stderr, dynamic_ncols=True)
@@ -225,6 +226,7 @@ def run_tasks(
             if task.key in seen:
                 raise ExecError(f"task key {task.key!r} given twice")
             seen.add(task.key)
+            all_tasks.append(task)
             if done(task):
                 report.skipped.append(task.key)
                 bar.total += task.weight + task.follow_weight
@@ -274,6 +276,7 @@ def run_tasks(
                 record(task, outcome)
         else:
             _run_on_ray(queue, spec, cluster, done, record, fail, report.latency_s)
+        _clear_stale(all_tasks)  # what attempts killed during this job left
     finally:
         bar.close()
         report.elapsed_s = time.perf_counter() - t0
