@@ -44,8 +44,10 @@ def _rows(folder: Path) -> list:
 
 
 def _overhead_ms(report: Report) -> float:
-    """Median over tasks of (submission to result) - (the task's wall time), ms."""
-    return 1e3 * statistics.median(report.latency_s[k] - report.wall_s[k] for k in report.latency_s)
+    """Median over the tasks of running workers (a worker's first task also waits for its start)
+    of (submission to result) - (the task's wall time), ms; NaN without such a task."""
+    warm = [report.latency_s[k] - report.wall_s[k] for k in report.latency_s if k not in report.cold]
+    return 1e3 * statistics.median(warm) if warm else float("nan")
 
 
 def extrapolate(seconds_per_scoop: float, overhead_s: float, start_s: float) -> list[str]:

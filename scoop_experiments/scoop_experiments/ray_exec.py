@@ -15,8 +15,9 @@ Where it runs (``Cluster``):
 - ``workers > 1`` and no address, or ``address="local"``: Ray started embedded in this
   process with ``num_cpus=workers`` and no dashboard, shut down at the end;
 - ``address="auto"`` or ``"ray://HOST:PORT"`` (or a GCS ``HOST:PORT``): an existing cluster is
-  joined; one actor per CPU of the cluster. Every node must have this workspace installed and
-  see the output folder at the same path (a shared file system).
+  joined; one actor per CPU of the cluster. Every node must have this workspace installed at
+  the same path (its environment, ``FORWARDED_ENV``, is passed to the workers) and see the
+  output folder at the same path (a shared file system).
 
 Faults: actors restart when their process or node dies (``max_restarts=-1``) and Ray re-runs
 the task they were running (``max_task_retries``); a task that still dies is submitted again
@@ -50,6 +51,18 @@ from tqdm import tqdm
 DEFAULT_WORKERS = max(1, (os.cpu_count() or 2) - 1)
 TASK_RETRIES = 2  # Ray's re-runs of an actor task whose process died
 RESUBMITS = 2  # then this layer's own submissions of it again
+# The workspace environment (tools/env.sh) a joined cluster's workers get from the driver, so
+# nodes whose `ray start` did not source it still import the workspace (same paths assumed).
+FORWARDED_ENV = (
+    "PYTHONPATH",
+    "LD_LIBRARY_PATH",
+    "AMENT_PREFIX_PATH",
+    "_ROS_WHEELS_BOOTSTRAP_COMPLETE",
+    "SCOOP_ROOT",
+    "MUJOCO_GL",
+    "PYOPENGL_PLATFORM",
+    "SCOOP_CLOSED_LOOP_THREADS",
+)
 
 
 class ExecError(Exception):
@@ -108,8 +121,9 @@ class Report:
     s (``wall_s``), the error of every failed task (``failed``), the keys skipped as already
     done (``skipped``), how many times each key's output was renamed into place (``writes``)
     the process id that ran each key (``pids``), on Ray the time from submission to result in s
-    (``latency_s``: the task's wall time plus Ray's overhead) and the job's wall time in s
-    (``elapsed_s``)."""
+    (``latency_s``: the task's wall time plus Ray's overhead; ``cold``: the keys that were a new
+    worker's first task, whose latency includes the worker's start) and the job's wall time in
+    s (``elapsed_s``)."""
 
     results: dict[str, Any] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
@@ -118,6 +132,7 @@ class Report:
     writes: dict[str, int] = field(default_factory=dict)
     pids: dict[str, int] = field(default_factory=dict)
     latency_s: dict[str, float] = field(default_factory=dict)
+    cold: set[str] = field(default_factory=set)
     elapsed_s: float = 0.0
 
     @property
@@ -205,13 +220,15 @@ def run_tasks(
     desc: str = "tasks",
     on_result: Callable[[Task, Any], None] | None = None,
     quiet: bool = False,
+    cpus_per_task: int = 1,
 ) -> Report:
     """Run every task not yet ``done`` on ``cluster`` with runners built from ``spec``.
 
     ``follow(task, result)`` (optional, called in this process) returns the tasks a finished
     task makes possible (e.g. the trials that need a terrain's threshold); ``on_result`` sees
     every finished task's result. One tqdm bar counts ``weight`` units (throughput and ETA in
-    ``unit``/s). A failed task is listed in the report; the others still run.
+    ``unit``/s). On Ray each worker reserves ``cpus_per_task`` CPUs (a task using several
+    threads). A failed task is listed in the report; the others still run.
     """
     report = Report()
     seen: set[str] = set()
@@ -254,7 +271,7 @@ def run_tasks(
             report.writes[key] = report.writes.get(key, 0) + 1
         bar.update(task.weight)
         bar.set_postfix_str(key, refresh=False)
-        finished(task, result)
+        finished(task, result, skipped=not wrote)
 
     def fail(task: Task, error: BaseException) -> None:
         report.failed[task.key] = _one_line(error)
@@ -265,9 +282,11 @@ def run_tasks(
         add(tasks)
         _clear_stale(queue)
         if not cluster.uses_ray:
-            runner = spec.factory(*spec.args)
+            runner = None
             while queue:
                 task = queue.popleft()
+                if runner is None:  # built for the first task to run, kept for the others
+                    runner = spec.factory(*spec.args)
                 try:
                     outcome = run_one(runner, task, done)
                 except Exception as exc:
@@ -275,7 +294,9 @@ def run_tasks(
                     continue
                 record(task, outcome)
         else:
-            _run_on_ray(queue, spec, cluster, done, record, fail, report.latency_s)
+            _run_on_ray(
+                queue, spec, cluster, done, record, fail, report.latency_s, report.cold, cpus_per_task
+            )
         _clear_stale(all_tasks)  # what attempts killed during this job left
     finally:
         bar.close()
@@ -296,8 +317,10 @@ def _run_on_ray(
     record: Callable[[Task, tuple], None],
     fail: Callable[[Task, BaseException], None],
     latency: dict[str, float],
+    cold: set[str],
+    cpus_per_task: int = 1,
 ) -> None:
-    """Dispatch the queue over one actor per cluster CPU, one task in flight per actor."""
+    """Dispatch the queue over one actor per ``cpus_per_task`` cluster CPUs, one task in flight each."""
     import ray
     from ray.exceptions import RayActorError, RayTaskError
 
@@ -305,17 +328,22 @@ def _run_on_ray(
         return
     started = connect(cluster)
     try:
-        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        worker = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=TASK_RETRIES)(_Worker)
+        total = int(ray.cluster_resources().get("CPU", 0))
+        if total < cpus_per_task:
+            raise ExecError(f"a task needs {cpus_per_task} CPUs; the Ray cluster has {total}")
+        cpus = total // cpus_per_task  # actors
+        worker = ray.remote(num_cpus=cpus_per_task, max_restarts=-1, max_task_retries=TASK_RETRIES)(_Worker)
         actors: list[Any] = []  # made on demand, up to one per CPU
         idle: deque[Any] = deque()
         inflight: dict[Any, tuple[Any, Task, int]] = {}
         submitted: dict[str, float] = {}
+        fresh: set[Any] = set()  # actors that have not returned a task yet
         while queue or inflight:
             while queue and (idle or len(actors) < cpus):
                 if not idle:
                     actors.append(worker.remote(spec))
                     idle.append(actors[-1])
+                    fresh.add(actors[-1])
                 actor, task = idle.popleft(), queue.popleft()
                 submitted[task.key] = time.perf_counter()
                 inflight[actor.run.remote(task, done)] = (actor, task, 0)
@@ -333,7 +361,10 @@ def _run_on_ray(
                     fail(task, exc)
                 else:
                     latency[task.key] = time.perf_counter() - submitted[task.key]
+                    if actor in fresh:
+                        cold.add(task.key)
                     record(task, outcome)
+                fresh.discard(actor)
                 idle.append(actor)
             # Follow-up tasks may have joined the queue: loop submits them.
         for actor in actors:
@@ -354,8 +385,14 @@ def connect(cluster: Cluster) -> bool:
     if cluster.address in (None, "local"):
         ray.init(num_cpus=cluster.workers, **quiet)
     else:
+        env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
         try:
-            ray.init(address=cluster.address, log_to_driver=False, logging_level="ERROR")
+            ray.init(
+                address=cluster.address,
+                runtime_env={"env_vars": env},
+                log_to_driver=False,
+                logging_level="ERROR",
+            )
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise ExecError(f"cannot join the Ray cluster at {cluster.address}: {exc}") from exc
     return True
