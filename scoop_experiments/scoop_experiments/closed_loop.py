@@ -15,8 +15,9 @@ surfaces).
 Seeds: every task (a terrain's B, one trial's terrain, the random policy's order) takes its seed
 from ``task_seed(plan seed, trial seed, terrain, trial, purpose)``, never from a stream shared
 across tasks, so results do not depend on the order, on ``--workers`` / ``--address`` or on
-resuming, and every terrain, Single ones included, changes with ``--plan-seed``. Torch runs one thread per task
-(``SCOOP_CLOSED_LOOP_THREADS`` overrides it; other thread counts may round differently).
+resuming, and every terrain, Single ones included, changes with ``--plan-seed``. Torch runs one
+thread per task (``SCOOP_CLOSED_LOOP_THREADS`` overrides it; other thread counts may round
+differently).
 
 Tasks of ``scoop_experiments.ray_exec``: a terrain's B, then each (terrain, trial, policy)
 mission; in this process with ``--workers 1``, on an embedded Ray with ``--workers N``, on a

@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if args.netns and os.environ.get(_IN_NETNS) != "1":
         rest = [a for a in argv if a != "--netns"]
-        cmd = ["unshare", "-n", sys.executable, "-m", "scoop_experiments.ray_bench", "--netns", *rest]
+        root = subprocess.run(["unshare", "-n", "true"], capture_output=True).returncode == 0
+        unshare = ["unshare", "-n"] if root else ["unshare", "-rn"]  # else in a user namespace
+        cmd = [*unshare, sys.executable, "-m", "scoop_experiments.ray_bench", "--netns", *rest]
         return subprocess.run(cmd, env={**os.environ, _IN_NETNS: "1"}).returncode
     if args.netns:
         bring_up_loopback()

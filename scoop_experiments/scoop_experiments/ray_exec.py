@@ -190,6 +190,8 @@ def run_one(runner: Runner, task: Task, done: Callable[[Task], bool]) -> tuple[s
     tmp = task.output.with_name(f".{task.output.name}.{uuid.uuid4().hex}.tmp")
     try:
         result = runner.run(task.payload, tmp)
+        with open(tmp, "rb") as f:  # on disk before its name says it is finished
+            os.fsync(f.fileno())
         os.replace(tmp, task.output)
     finally:
         tmp.unlink(missing_ok=True)

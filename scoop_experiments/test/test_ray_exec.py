@@ -32,12 +32,21 @@ CLOSED_LOOP += ["--policies", "codega-ucb", "random"]
 # ----------------------------------------------------------------------------- the namespace
 
 
+def _unshare() -> list[str]:
+    """``unshare -n`` (root with CAP_SYS_ADMIN), else ``unshare -rn`` (inside a user namespace,
+    where containers allow one); the first that works here."""
+    for cmd in (["unshare", "-n"], ["unshare", "-rn"]):
+        if subprocess.run([*cmd, "true"], capture_output=True).returncode == 0:
+            return cmd
+    raise AssertionError("neither unshare -n nor unshare -rn works here: the Ray tests need one")
+
+
 def _in_loopback_namespace(function: str, *args: str, timeout: float = 240) -> str:
     """Run ``function(*args)`` of this file in a new loopback-only network namespace; its stdout.
 
     Fails (never skips) where ``unshare -n`` is not permitted: the Ray tests need it.
     """
-    cmd = ["unshare", "-n", sys.executable, __file__, function, *args]
+    cmd = [*_unshare(), sys.executable, __file__, function, *args]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     assert done.returncode == 0, (
         f"{function} failed ({done.returncode}):\n{done.stdout}\n{done.stderr[-4000:]}"
