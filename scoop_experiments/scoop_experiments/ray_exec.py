@@ -21,7 +21,7 @@ Where it runs (``Cluster``):
 
 Faults: actors restart when their process or node dies (``max_restarts=-1``) and Ray re-runs
 the task they were running (``max_task_retries``); a task that still dies is submitted again
-up to ``resubmits`` times. An exception raised by a task is not retried (the simulator is
+up to ``RESUBMITS`` times. An exception raised by a task is not retried (the simulator is
 deterministic: it would fail again); it is recorded with the task key, the other tasks go on,
 and ``Report.failed`` lists it (commands then exit 1).
 
