@@ -21,11 +21,13 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-ray</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-safetensors</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
