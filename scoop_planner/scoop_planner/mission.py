@@ -152,8 +152,9 @@ class ExecutionReport:
     """What the arm did.
 
     ``ok``: the scoop ran to the end. ``scooped``: the arm moved and ended retracted (even if
-    aborted), so the attempt is measured. ``in_soil``: the blade reached the terrain (an abort on
-    the approach leaves the terrain as it was: measured, but no support sample). ``at_measure``:
+    aborted), so the attempt is measured. ``in_soil``: the blade met the terrain (an abort on the
+    approach for any reason but the force limit leaves it as it was: measured, but no support
+    sample; see ``mission_ports.met_the_terrain``). ``at_measure``:
     the scoop is at the measuring pose (False: it could not be brought there; not measured).
     """
 

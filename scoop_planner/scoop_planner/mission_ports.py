@@ -129,6 +129,17 @@ def _unseen(is_ready: Callable[[], bool], name: str) -> Callable[[], str]:
     return gone
 
 
+def met_the_terrain(error_code: int, phase: int) -> bool:
+    """Whether an aborted scoop tells something about the terrain (a support sample).
+
+    ``phase``: the trajectory phase the driver last reported. The blade reached the terrain
+    from the penetration on; a force-limit abort earlier (on the approach) met it too: the blade
+    pressed on something hard (a sheet, a stone) before its planned entry, which is what scooping
+    there gives. Any other abort on the approach (tracking, a lost controller) says nothing of
+    the terrain, which it left as it was."""
+    return phase >= ScoopTrajectory.PHASE_PENETRATE or error_code == ExecuteScoop.Result.FORCE_LIMIT
+
+
 def retry_while_busy(
     attempt: Callable[[float], Any],
     is_busy: Callable[[Any], bool],
@@ -535,7 +546,7 @@ class RosPorts:
         if res.error_code == ExecuteScoop.Result.SUCCESS:
             return ExecutionReport(True, True, "")
         scooped = res.error_code in _EXEC_SCOOPED or res.error_code == ExecuteScoop.Result.CANCELED
-        in_soil = phases[0] >= ScoopTrajectory.PHASE_PENETRATE
+        in_soil = met_the_terrain(res.error_code, phases[0])
         where = PHASE_NAMES.get(phases[0], "before any feedback")
         return ExecutionReport(
             False, scooped, f"code {res.error_code} in {where}: {res.error_msg}", in_soil=in_soil

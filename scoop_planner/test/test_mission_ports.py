@@ -8,8 +8,10 @@ import time
 
 import pytest
 
+from scoop_msgs.action import ExecuteScoop
+from scoop_msgs.msg import ScoopTrajectory
 from scoop_planner.mission import MissionCode, StageError
-from scoop_planner.mission_ports import retry_while_busy
+from scoop_planner.mission_ports import met_the_terrain, retry_while_busy
 
 
 def gave_up(answer):
@@ -167,3 +169,14 @@ def test_a_request_lost_with_a_respawned_server_is_noticed_and_a_stateless_one_a
         _ports(server)._call(server, "req", 60.0, MissionCode.MEASUREMENT_FAILED, "measurement")
     assert err.value.code == MissionCode.MEASUREMENT_FAILED and server.srv_name in str(err.value)
     assert "gone" in str(err.value) and len(server.requests) == 1 and time.monotonic() - t0 < 5.0
+
+
+def test_a_force_limit_on_the_approach_met_the_terrain_other_approach_aborts_did_not():
+    """Found on the Fig. 7 terrain: the blade pressed on the Cardboard Sheet before its planned
+    entry (86 N on the approach); counted as no support sample, the mission chose the same
+    action four times."""
+    R, P = ExecuteScoop.Result, ScoopTrajectory
+    assert met_the_terrain(R.FORCE_LIMIT, P.PHASE_APPROACH)
+    assert not met_the_terrain(R.TRACKING_ERROR, P.PHASE_APPROACH)
+    assert met_the_terrain(R.TRACKING_ERROR, P.PHASE_PENETRATE)
+    assert met_the_terrain(R.FORCE_LIMIT, P.PHASE_DRAG)
