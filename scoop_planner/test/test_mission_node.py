@@ -319,7 +319,7 @@ def test_each_decision_is_published_as_views_until_their_parameters_switch_them_
         ros_node.create_subscription(msg_type, f"/scoop_mission/{name}", got[name].append, qos)
     start_mission_node(graph, tmp_path, **{"view.top_k": 3})
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=30)
-    res = get_result(send_goal(client, goal("m-views", budget=1)), timeout=60).result
+    res = get_result(send_goal(client, goal("m-views", budget=1), resend=2), timeout=60).result
     assert res.attempts == 1
     wait_until(lambda: all(got.values()), 10)
     raw = got["posterior/ucb/raw"][-1]
@@ -339,7 +339,7 @@ def test_each_decision_is_published_as_views_until_their_parameters_switch_them_
     answers = call(setter, SetParameters.Request(parameters=[Parameter(name=n, value=off) for n in names]))
     assert all(r.successful for r in answers.results)
     before = {k: len(v) for k, v in got.items()}
-    res = get_result(send_goal(client, goal("m-no-views", budget=1)), timeout=60).result
+    res = get_result(send_goal(client, goal("m-no-views", budget=1), resend=2), timeout=60).result
     assert res.attempts == 1
     time.sleep(1.0)
     assert {k: len(v) for k, v in got.items()} == before
