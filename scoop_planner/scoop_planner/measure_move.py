@@ -37,20 +37,8 @@ def plan_to_measure(
     keeps scoop_tip below ``max_height`` m (tray frame; or below its start when that is higher)
     is taken.
     """
-    if not 0.0 < speed_scale <= 1.0:
-        raise PlannerError(f"speed_scale {speed_scale}: valid range is (0, 1]")
-    planner = planner or ScoopTrajectoryPlanner()
-    q0 = np.asarray(start_joints, dtype=float).reshape(-1)
-    if q0.shape != (6,) or not np.all(np.isfinite(q0)):
-        raise PlannerError(f"start joints {q0.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    planner, q0, limits, lift = _slow_start(start_joints, planner, speed_scale, lift_speed)
     c = planner.config
-    lim = c.joint_limits
-    limits = JointLimits(
-        lim.max_velocity * speed_scale, lim.max_acceleration * speed_scale**2, lim.max_jerk * speed_scale**3
-    )
-    lift = _lift(planner, q0, limits, lift_speed)
-    if lift is not None:
-        q0 = np.asarray(lift.sample(np.array([lift.duration]))[0][-1], dtype=float)
     T_goal = c.cell.T_base_tray @ c.cell.T_tray_measure
     goals = [planner.measure_pose_joints(q0)]
     for sol in planner.kinematics.ik_all(T_goal, q6_free=float(q0[5])):
@@ -72,14 +60,25 @@ def plan_to_observe(
     (6,) rad (cell.yaml's ``cell.q_observe``: the arm out of the camera's view); PlannerError if
     blocked. The same move as :func:`plan_to_measure` (slowed limits, a lift out of the tray
     first, checked against the tray and the IK branch), to fixed joints."""
+    goal = np.asarray(q_observe, dtype=float).reshape(-1)
+    if goal.shape != (6,) or not np.all(np.isfinite(goal)):
+        raise PlannerError(f"observing joints {goal.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    planner, q0, limits, lift = _slow_start(start_joints, planner, speed_scale, lift_speed)
+    return _quickest_free_move(planner, q0, [goal], limits, lift, max_height, "the observing pose")
+
+
+def _slow_start(
+    start_joints: np.ndarray, planner: ScoopTrajectoryPlanner | None, speed_scale: float, lift_speed: float
+) -> tuple[ScoopTrajectoryPlanner, np.ndarray, JointLimits, PathMove | None]:
+    """The common start of the free moves: the checked start joints (6,) rad, the planner's
+    limits scaled by ``speed_scale``, and the lift out of the tray (None if high enough) with the
+    joints (6,) it ends at. PlannerError for a bad speed scale or start."""
     if not 0.0 < speed_scale <= 1.0:
         raise PlannerError(f"speed_scale {speed_scale}: valid range is (0, 1]")
     planner = planner or ScoopTrajectoryPlanner()
     q0 = np.asarray(start_joints, dtype=float).reshape(-1)
-    goal = np.asarray(q_observe, dtype=float).reshape(-1)
-    for name, q in (("start joints", q0), ("observing joints", goal)):
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise PlannerError(f"{name} {q.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    if q0.shape != (6,) or not np.all(np.isfinite(q0)):
+        raise PlannerError(f"start joints {q0.tolist()}: expected 6 finite UR5e joint positions (rad)")
     lim = planner.config.joint_limits
     limits = JointLimits(
         lim.max_velocity * speed_scale, lim.max_acceleration * speed_scale**2, lim.max_jerk * speed_scale**3
@@ -87,7 +86,7 @@ def plan_to_observe(
     lift = _lift(planner, q0, limits, lift_speed)
     if lift is not None:
         q0 = np.asarray(lift.sample(np.array([lift.duration]))[0][-1], dtype=float)
-    return _quickest_free_move(planner, q0, [goal], limits, lift, max_height, "the observing pose")
+    return planner, q0, limits, lift
 
 
 def _quickest_free_move(
