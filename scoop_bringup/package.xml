@@ -13,9 +13,13 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>scoop_node</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-foxglove-sdk</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pytest</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>sensor_msgs</test_depend>
+  <test_depend>python3-websockets</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

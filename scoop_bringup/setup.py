@@ -28,6 +28,7 @@ setup(
             "scoop_launch = scoop_bringup.launch_cli:main",
             "scoop_run = scoop_bringup.run_cli:main",
             "echo_node = scoop_bringup.echo_node:main",
+            "foxglove_bridge_node = scoop_bringup.foxglove_bridge_node:main",
         ],
     },
 )

@@ -12,7 +12,6 @@
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>scoop_node</exec_depend>
   <exec_depend>action_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

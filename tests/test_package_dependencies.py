@@ -42,6 +42,7 @@ LOWER["scoop_experiments"] = set(LOWER) - {"scoop_experiments"} | {"scoop_arm_dr
 # Python module -> its package.xml key (ROS packages keep their own name).
 KEYS = {
     "cv2": "python3-opencv",
+    "foxglove": "python3-foxglove-sdk",
     "gpytorch": "python3-gpytorch",
     "linear_operator": "python3-linear-operator",
     "matplotlib": "python3-matplotlib",
@@ -57,6 +58,7 @@ KEYS = {
     "scipy": "python3-scipy",
     "torch": "python3-torch",
     "tqdm": "python3-tqdm",
+    "websockets": "python3-websockets",
     "yaml": "python3-yaml",
 }
 WORKSPACE = set(PYTHON_PACKAGES) | {"scoop_msgs"}

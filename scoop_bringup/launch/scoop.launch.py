@@ -2,7 +2,8 @@
 
 For machines with a full ROS 2 install (launch and launch_ros). It reads the same graph
 YAML files as ``scoop_launch`` (scoop_bringup/config/*.yaml, or any path) through the
-same parser, so the two ways of starting a graph never drift apart.
+same parser, so the two ways of starting a graph never drift apart. ``foxglove:=8765`` adds
+the Foxglove bridge (``config/foxglove_bridge.yaml``), as ``scoop_launch --foxglove`` does.
 """
 
 from launch import LaunchDescription
@@ -11,11 +12,15 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from scoop_bringup.graph_spec import inline_parameter_file, load_graph
-from scoop_bringup.launch_cli import resolve_graph
+from scoop_bringup.launch_cli import port_arg, resolve_graph, with_foxglove
 
 
 def _nodes(context, *args, **kwargs):
-    specs = load_graph(resolve_graph(LaunchConfiguration("graph").perform(context)))
+    foxglove = LaunchConfiguration("foxglove").perform(context)
+    specs = with_foxglove(
+        load_graph(resolve_graph(LaunchConfiguration("graph").perform(context))),
+        port_arg(foxglove) if foxglove else None,
+    )
     actions = []
     for spec in specs:
         params = list(spec.parameter_files)
@@ -47,6 +52,11 @@ def generate_launch_description() -> LaunchDescription:
                 "graph",
                 default_value="sim_mission",
                 description="graph YAML file or scoop_bringup graph name",
+            ),
+            DeclareLaunchArgument(
+                "foxglove",
+                default_value="",
+                description="a TCP port (8765): also start the Foxglove bridge on ws://127.0.0.1:PORT; empty: no bridge",
             ),
             OpaqueFunction(function=_nodes),
         ]

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from scoop_node.ros2msg import message_class  # from an introspection name, e.g. ``std_msgs/Header``
+
 _INT_RANGES = {
     "int8": (-(2**7), 2**7 - 1),
     "uint8": (0, 2**8 - 1),
@@ -29,12 +31,6 @@ _INT_RANGES = {
 _SEQUENCE = re.compile(r"^sequence<(?P<inner>[^,>]+)(?:, ?(?P<bound>\d+))?>$")
 _ARRAY = re.compile(r"^(?P<inner>.+)\[(?P<size>\d+)\]$")
 _BOUNDED_STRING = re.compile(r"^(?:w?string)<(?P<bound>\d+)>$")
-
-
-def message_class(type_name: str) -> type:
-    """Import a message class from its introspection name, e.g. ``std_msgs/Header``."""
-    package, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
 def _scalar(type_name: str, rng: random.Random) -> Any:

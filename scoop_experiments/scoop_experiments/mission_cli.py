@@ -14,6 +14,7 @@ predicted and measured volume of each attempt), ``result.json`` and the mission'
     scoop_mission [--terrain peanuts-slate-shredded|gravel-cardboard|test] [--seed 2] [--threshold B]
                   [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
                   [--out runs/mission-...] [--no-graph] [--domain-id N] [--keep-terrain]
+                  [--foxglove [PORT]]
 
 With ``--keep-terrain`` it resets nothing and scoops the tray as it is: the real cell, where
 no /scoop_sim/reset_terrain exists (``--no-graph`` against ``scoop_launch real_cell``).
@@ -35,7 +36,7 @@ import yaml
 from action_msgs.msg import GoalStatus
 
 from scoop_bringup.graph_spec import load_graph
-from scoop_bringup.launch_cli import resolve_graph
+from scoop_bringup.launch_cli import add_foxglove_argument, resolve_graph, with_foxglove
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
 from scoop_experiments.terrains import DEFAULT_MISSION_TERRAIN, TERRAIN_CHOICES, mission_terrain
 from scoop_model.cli_args import finite_or_none, float_in, int_in
@@ -268,6 +269,7 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="scoop_mission", description=__doc__.split("\n\n")[0])
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
     ap.add_argument("--no-graph", action="store_true", help="use a graph that is already running")
+    add_foxglove_argument(ap)
     ap.add_argument(
         "--keep-terrain",
         action="store_true",
@@ -348,6 +350,10 @@ def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = No
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
+    if args.no_graph and args.foxglove is not None:
+        ap.error(
+            "--foxglove starts the bridge with the graph; beside a running one: scoop_launch foxglove_bridge"
+        )
 
     try:
         domain = mission_domain(args)
@@ -373,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
 
     supervisor = None
     if not args.no_graph:
-        specs = load_graph(resolve_graph(args.graph))
+        specs = with_foxglove(load_graph(resolve_graph(args.graph)), args.foxglove)
         for spec in specs:
             if spec.executable == "mission_node":
                 spec.parameters["record_dir"] = str(out / "records")
@@ -386,6 +392,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"[mission] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={domain}; log {out / 'graph.log'}"
         )
+        if args.foxglove is not None:
+            print(
+                f"[mission] Foxglove: open ws://127.0.0.1:{args.foxglove} in the app "
+                "(layout: scoop_bringup/config/foxglove_layout.json)"
+            )
     for k, v in graph_environment(domain).items():  # the domain and discovery of the graph's nodes
         if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
             os.environ[k] = v

@@ -63,6 +63,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension
 
 from scoop_msgs.msg import ScoopOutcome, StageTimes
+from scoop_node.ros2msg import message_definition
 from scoop_planner.errors import PlannerError
 
 OUTCOME_TOPIC = "/scoop/outcomes"
@@ -100,44 +101,7 @@ def record_path(directory: str | os.PathLike, mission_id: str) -> Path:
     return Path(directory).expanduser() / f"{validate_mission_id(mission_id)}.mcap"
 
 
-# -- message definitions and (de)serialisation ------------------------------------------------------
-def _msg_file(type_name: str) -> Path:
-    """The installed .msg file of ``pkg/Name`` (looked up in the ament index)."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-    package, name = type_name.split("/")
-    try:
-        path = Path(get_package_share_directory(package)) / "msg" / f"{name}.msg"
-    except PackageNotFoundError as exc:
-        raise RecordError(f"message package {package} is not installed (source tools/env.sh)") from exc
-    if not path.is_file():
-        raise RecordError(f"message definition {path} is missing")
-    return path
-
-
-def message_definition(msg_class: type) -> tuple[str, str]:
-    """The (schema name, ros2msg text with dependencies) of a rosidl message class."""
-    module = msg_class.__module__.split(".")[0]
-    root = f"{module}/{msg_class.__name__}"
-    text = [_msg_file(root).read_text()]
-    seen = {root}
-    queue = [msg_class]
-    while queue:
-        cls = queue.pop(0)
-        for type_name in cls.get_fields_and_field_types().values():
-            inner = re.sub(r"^sequence<([^,>]+).*>$", r"\1", type_name)
-            inner = re.sub(r"\[\d+\]$", "", inner)
-            if "/" not in inner or inner in seen:
-                continue
-            seen.add(inner)
-            package, name = inner.split("/")
-            dep = getattr(__import__(f"{package}.msg", fromlist=[name]), name)
-            queue.append(dep)
-            text.append("=" * 80 + f"\nMSG: {package}/msg/{name}\n" + _msg_file(inner).read_text())
-    schema_name = f"{module}/msg/{msg_class.__name__}"
-    return schema_name, "\n".join(text)
-
-
+# -- (de)serialisation (the definitions: scoop_node.ros2msg) ---------------------------------------
 class _Codec:
     """CDR encoder/decoder of one message class, from a definition text (default: the installed one).
 
