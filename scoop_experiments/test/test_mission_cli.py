@@ -30,6 +30,8 @@ from scoop_experiments.mission_cli import main, mission_domain, parser
         ["--timeout", "0"],
         ["--policy", "best"],
         ["--mission-id", "../../etc/passwd"],
+        ["--foxglove", "70000"],
+        ["--foxglove", "ws"],
     ],
 )
 def test_a_bad_value_exits_2_with_one_sentence_before_any_side_effect(flags, tmp_path, capsys, monkeypatch):
@@ -61,6 +63,17 @@ def test_no_graph_uses_the_running_graphs_domain():
 def test_good_values_parse():
     args = parser().parse_args(["--budget", "0", "--gamma", "-1", "--threshold", "4e-5", "--seed", "14"])
     assert (args.budget, args.gamma, args.threshold, args.seed) == (0, -1.0, 4e-5, 14)
+
+
+def test_the_foxglove_bridge_is_off_by_default_and_needs_the_graph(tmp_path, capsys, monkeypatch):
+    assert parser().parse_args([]).foxglove is None
+    assert parser().parse_args(["--foxglove"]).foxglove == 8765
+    assert parser().parse_args(["--foxglove", "9000", "--seed", "3"]).foxglove == 9000
+    monkeypatch.setattr(mission_cli, "_run", lambda *a: pytest.fail("started"))
+    with pytest.raises(SystemExit) as exit_:
+        main(["--no-graph", "--foxglove", "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2 and "scoop_launch foxglove_bridge" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_result_json_has_no_nan():
