@@ -18,6 +18,7 @@
   <exec_depend>python3-pytest</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>diagnostic_msgs</test_depend>
   <test_depend>sensor_msgs</test_depend>
   <test_depend>python3-mcap-ros2</test_depend>
   <test_depend>python3-websockets</test_depend>

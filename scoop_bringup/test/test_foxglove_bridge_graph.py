@@ -11,6 +11,7 @@ import threading
 import time
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
@@ -19,6 +20,7 @@ from websockets.sync.client import ClientConnection, connect
 
 from scoop_bringup.foxglove_bridge import SUBPROTOCOL
 from scoop_bringup.message_fill import fill_message
+from scoop_bringup.testing import receive
 from scoop_msgs.msg import ScoopOutcome
 from scoop_node.ros2msg import message_definition
 
@@ -113,6 +115,7 @@ def test_a_foxglove_client_receives_outcomes_and_camera_images_as_published(grap
             assert (channel["encoding"], channel["schemaEncoding"]) == ("cdr", "ros2msg")
             assert (channel["schemaName"], channel["schema"]) == message_definition(cls)
 
+        assert ros_node.count_subscribers(IMAGE) == 0  # advertised, but subscribed only once watched
         image = Image(height=4, width=6, encoding="rgb8", step=18, data=bytes(range(72)))
         image.header.frame_id = "camera_color_optical_frame"
         image.header.stamp.sec = 1234
@@ -141,6 +144,14 @@ def test_a_foxglove_client_receives_outcomes_and_camera_images_as_published(grap
         finally:
             stop.set()
             streamer.join(timeout=5)
+
+    end = time.monotonic() + 15  # the client left: the bridge drops its subscriptions
+    while ros_node.count_subscribers(IMAGE) or ros_node.count_subscribers(OUTCOMES):
+        assert time.monotonic() < end, "the bridge still subscribes with no client watching"
+        time.sleep(0.1)
+    status = receive(ros_node, DiagnosticArray, "/diagnostics", timeout=10).status[0]
+    assert status.name == "scoop_foxglove"
+    assert {kv.key: kv.value for kv in status.values}["url"] == f"ws://127.0.0.1:{port}"
 
     log_time, payload = session.frames[ids[OUTCOMES]][0]
     assert deserialize_message(payload, ScoopOutcome) == outcome  # the latched outcome, sent before
