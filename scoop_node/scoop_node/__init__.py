@@ -3,7 +3,8 @@
 - :mod:`scoop_node.params`: :class:`Param` (one parameter's spec) and :class:`Parameters`
   (declare, validate on set, apply after set);
 - :mod:`scoop_node.main`: :func:`run`, the node main (executor choice documented there);
-- :mod:`scoop_node.docs`: the README parameter tables generated from the specs.
+- :mod:`scoop_node.docs`: the README parameter tables generated from the specs;
+- :mod:`scoop_node.ros2msg`: message classes by type name and their ros2msg definitions.
 """
 
 from scoop_node.errors import NodeError, ParameterError
