@@ -79,6 +79,9 @@ from scoop_node.health import Level
 R = ExecuteScoop.Result
 PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
 MAX_SIM_STEP = 0.05  # s of schedule per stream tick on the simulator's /clock (5x real time at 100 Hz)
+# While shutting down (SIGINT), a retraction whose current_pose is this old (wall s) is given up:
+# the controller has stopped (the whole graph gets the signal at once), nothing follows targets.
+SHUTDOWN_STALE_S = 0.5
 _FLOATS = {  # name: (default, description, min, max)
     "stream_rate": (100.0, "target_frame publication rate, Hz", 1.0, 1000.0),
     "feedback_rate": (10.0, "action feedback rate, Hz", 0.1, 100.0),
@@ -271,18 +274,29 @@ class ArmDriverNode(Node):
         return GoalResponse.ACCEPT
 
     # ------------------------------------------------------------------ controller services
+    def _controller_gone_at_shutdown(self) -> bool:
+        """Shutting down with no current_pose for SHUTDOWN_STALE_S: the controller has stopped."""
+        return self.stopping.is_set() and self._pose.get(SHUTDOWN_STALE_S) is None
+
     def _wait(self, future, timeout: float, what: str):
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise _Abort(R.CONTROLLER_UNAVAILABLE, f"{what} did not answer within {timeout:.1f} s")
+        end = time.monotonic() + timeout
+        while not done.wait(min(0.05, max(0.0, end - time.monotonic()))):
+            if time.monotonic() >= end:
+                raise _Abort(R.CONTROLLER_UNAVAILABLE, f"{what} did not answer within {timeout:.1f} s")
+            if self._controller_gone_at_shutdown():
+                raise _Abort(R.CONTROLLER_UNAVAILABLE, f"{what} did not answer: the controller has stopped")
         return future.result()
 
     def _apply_stiffness(self, level: int) -> dict[str, float]:
         wanted = stiffness_parameters(level)
         timeout = float(self._p("controller_timeout"))
         for client in (self._set_params, self._get_params):
-            if not client.wait_for_service(timeout_sec=timeout):
+            end = time.monotonic() + timeout
+            while not client.wait_for_service(timeout_sec=min(0.05, timeout)):
+                if time.monotonic() < end and not self._controller_gone_at_shutdown():
+                    continue
                 raise _Abort(
                     R.CONTROLLER_UNAVAILABLE,
                     f"the controller's parameter service {client.srv_name} is not available",
@@ -357,12 +371,14 @@ class ArmDriverNode(Node):
         settle: bool,
         stiffness_for_phase=None,
     ) -> tuple[str, np.ndarray | None]:
-        """Stream a schedule. Returns ("done" | "cancel", last measured pose); raises _Abort.
+        """Stream a schedule. Returns ("done" | "cancel" | "lost", last measured pose); raises _Abort.
 
         The schedule's clock (:class:`StreamClock`) waits for the arm in free space and at the
         contact gates. ``stiffness_for_phase`` (phase -> level) switches the controller's
         stiffness where the level changes (at rest: every planned segment ends at rest). With
-        ``monitor`` None (the retract), limits are not enforced and cancel is ignored.
+        ``monitor`` None (the retract), limits are not enforced and cancel is ignored; while the
+        driver is shutting down, a retract whose current_pose is SHUTDOWN_STALE_S old ends
+        ("lost": the controller has stopped, so nothing can follow the targets).
         """
         period = 1.0 / float(self._p("stream_rate"))
         fb_period = 1.0 / float(self._p("feedback_rate"))
@@ -423,6 +439,8 @@ class ArmDriverNode(Node):
             self._target_pub.publish(pose_stamped(target, self._base_frame, self.get_clock().now().to_msg()))
             measured = self._pose.get(state_timeout)
             force = self._force.get(state_timeout)
+            if monitor is None and self._controller_gone_at_shutdown():
+                return "lost", measured
             if measured is None and monitor is not None:
                 raise _Abort(
                     R.CONTROLLER_UNAVAILABLE,
@@ -470,10 +488,11 @@ class ArmDriverNode(Node):
             next_tick += period
             time.sleep(max(0.0, next_tick - time.monotonic()))
 
-    def _retract(self, goal_handle, measured: np.ndarray | None) -> None:
+    def _retract(self, goal_handle, measured: np.ndarray | None) -> str:
+        """Stream the retraction; returns how it ended: "the arm was retracted", or why not."""
         start = measured if measured is not None else self._pose.get(1e9)
         if start is None or float(self._p("retract_height")) <= 0.0:
-            return
+            return "the arm was not retracted (no pose to start from, or retract_height 0)"
         transfer = int(self._p("transfer_stiffness"))
         if transfer >= 0:  # pull a jammed scoop out with the free-space stiffness, not a soft goal's
             try:
@@ -487,7 +506,12 @@ class ArmDriverNode(Node):
             float(self._p("retract_speed")),
             1.0 / float(self._p("stream_rate")),
         )
-        self._stream(goal_handle, schedule, None, settle=False)
+        if self._stream(goal_handle, schedule, None, settle=False)[0] == "lost":
+            return (
+                f"the retraction was given up: no current_pose for {SHUTDOWN_STALE_S:g} s "
+                "while the driver is shutting down (the controller has stopped)"
+            )
+        return "the arm was retracted"
 
     # ------------------------------------------------------------------ action
     async def _execute(self, goal_handle) -> ExecuteScoop.Result:
@@ -564,9 +588,9 @@ class ArmDriverNode(Node):
                 goal_handle, schedule, monitor, settle=True, stiffness_for_phase=stiffness_for_phase
             )
             if outcome == "cancel":
-                self._retract(goal_handle, measured)
+                retracted = self._retract(goal_handle, measured)
                 why = "cancelled" if goal_handle.is_cancel_requested else "the driver is shutting down"
-                result.error_code, result.error_msg = R.CANCELED, f"{why}; the arm was retracted"
+                result.error_code, result.error_msg = R.CANCELED, f"{why}; {retracted}"
                 self.get_logger().info(f"scoop stopped: {result.error_msg}")
             else:
                 result.error_code, result.error_msg = R.SUCCESS, ""
@@ -575,8 +599,7 @@ class ArmDriverNode(Node):
             if abort.code in (R.FORCE_LIMIT, R.TRACKING_ERROR) or (
                 abort.code == R.FORCE_SENSOR_UNAVAILABLE and abort.moved
             ):
-                self._retract(goal_handle, self._pose.get(1e9))
-                result.error_msg += "; the arm was retracted"
+                result.error_msg += "; " + self._retract(goal_handle, self._pose.get(1e9))
             self.get_logger().warn(f"scoop aborted ({abort.code}): {result.error_msg}")
         if monitor is not None:
             result.peak_force, result.peak_tracking_error = monitor.peak_force, monitor.peak_tracking_error
