@@ -48,7 +48,15 @@ from scoop_perception.tray_geometry import tray_to_pixel
 from scoop_planner.conversions import stage_times_from_msg
 from scoop_planner.decision import POLICIES
 from scoop_planner.errors import PlannerError
-from scoop_planner.mission import MAX_GAMMA, MAX_THRESHOLD_VOLUME, STAGES, MissionCode, format_stage_times
+from scoop_planner.mission import (
+    MAX_GAMMA,
+    MAX_THRESHOLD_VOLUME,
+    MOTION_STAGES,
+    STAGES,
+    MissionCode,
+    format_stage_times,
+    overhead,
+)
 from scoop_planner.mission_record import new_mission_id, validate_mission_id
 
 DEFAULT_THRESHOLD = 5e-5  # m^3 (50 cm^3): B with --keep-terrain (a real tray: no simulator to set it)
@@ -248,6 +256,11 @@ def stage_table(outcomes: list) -> str:
         s: float(np.median([t[s] for t in rows if s in t])) for s in STAGES if any(s in t for t in rows)
     }
     lines.append(" median " + " ".join(f"{medians[s]:8.2f}" if s in medians else f"{'-':>8}" for s in STAGES))
+    if rows:
+        lines.append(
+            f"overhead outside arm motion ({', '.join(MOTION_STAGES)}): median "
+            f"{float(np.median([overhead(t) for t in rows])):.2f} s over {len(rows)} attempts"
+        )
     return "\n".join(lines)
 
 

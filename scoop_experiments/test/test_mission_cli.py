@@ -168,4 +168,6 @@ def test_every_attempt_prints_its_stage_times_and_the_result_a_table_with_median
     table = mission_cli.stage_table(outcomes).splitlines()
     assert table[0].split() == ["attempt", *mission_cli.STAGES]
     assert table[3].split()[-1] == "-"  # attempt 3's record time unknown
-    assert table[-1].split()[0] == "median" and table[-1].split()[6] == "7.00"
+    assert table[-2].split()[0] == "median" and table[-2].split()[7] == "7.00"  # execute
+    # the overhead leaves out the arm's motion (move, execute): 7 stages x 0.5 s, attempt 3's 6
+    assert table[-1] == "overhead outside arm motion (move, execute): median 3.50 s over 3 attempts"

@@ -175,3 +175,32 @@ def test_status_codes_match_the_service_definition():
 
     for status in ScoreStatus:
         assert getattr(ScoreActions.Response, status.name) == status.value
+
+
+def test_packed_request_patches_decode_to_the_float32_ones_and_bad_packing_gets_invalid_request():
+    from scoop_model.conversions import request_from_msg, request_to_msg
+
+    rng = np.random.default_rng(2)
+    _, index, depth, stiff = grid(rng, p=6)
+    patches = np.concatenate(  # extracted patches: colour on the 1/255 levels
+        [
+            rng.integers(0, 256, (6, 3, 32, 32)).astype(np.uint8) * np.float32(1 / 255),
+            rng.normal(0, 0.01, (6, 1, 32, 32)),
+        ],
+        axis=1,
+    ).astype(np.float32)
+    req = ScoreRequest(index, depth, stiff, patches, "", "obs")
+    plain, packed = request_to_msg(req), request_to_msg(req, packed=True)
+    assert len(packed.patches) == 0 and len(packed.patch_rgb) == 6 * 3 * 32 * 32
+    decoded = request_from_msg(packed).patches
+    assert np.array_equal(decoded.view(np.uint32), request_from_msg(plain).patches.view(np.uint32))
+    both = request_to_msg(req, packed=True)
+    both.patches = plain.patches
+    short = request_to_msg(req, packed=True)
+    short.patch_depth = short.patch_depth[:-1]
+    three = request_to_msg(req, packed=True)
+    three.channels = 3
+    for bad, words in ((both, "not both"), (short, "patch_depth"), (three, "4 channels")):
+        with pytest.raises(ScoringError, match=words) as err:
+            request_from_msg(bad)
+        assert err.value.code == ScoreStatus.INVALID_REQUEST

@@ -4,7 +4,7 @@
 # appended to the record is made before it is recorded, so its record time is NaN there; the
 # CollectSample result's outcomes and read_record's carry it.
 
-float64 observe   # capture of the RGB-D observation (~/capture)
+float64 observe   # capture of the RGB-D observation (~/capture), after the move below
 float64 patches   # patch extraction at the grid's distinct starts (vol-max, random: the height map)
 float64 score     # the scorer's posterior over the grid (vol-max: the swept volumes; random: 0)
 float64 rank      # ranking the grid by the policy's acquisition
@@ -12,3 +12,6 @@ float64 plan      # planning down the ranking until a scoop plans
 float64 execute   # the scoop on the arm, with the move to the measuring pose after an abort
 float64 measure   # the volume measurement at the measuring pose
 float64 record    # appending the outcome to the mission record (fsync) and publishing it
+float64 move      # arm motion before the capture: the free move to the observing pose that
+                  # clears the camera's view (0 when the arm was there; NaN: not timed, as in
+                  # records written before this field)

@@ -146,23 +146,34 @@ class PatchNode(Node):
                 return _fail(response, Response.INVALID_OBSERVATION, f"inline observation: {error}")
         try:
             with self._lock:
-                result = self.extractor().extract(observation, x, y, yaw)
+                result = self.extractor().extract(observation, x, y, yaw, packed=bool(request.packed))
         except OutsideError as error:
             return _fail(response, Response.OUTSIDE_TRAY, str(error))
         except (InvalidDepthError, InvalidImageError) as error:
             return _fail(response, Response.INVALID_OBSERVATION, str(error))
         except PerceptionError as error:
             return _fail(response, Response.INVALID_REQUEST, str(error))
-        n, c, h, w = result.patches.shape
         response.error_code = Response.SUCCESS
         response.observation_id = observation.observation_id
-        response.count, response.channels, response.height, response.width = n, c, h, w
-        flat = array.array("f")
-        flat.frombytes(result.patches.astype("<f4", copy=False).tobytes())
-        response.patches = flat
+        if result.packed is not None:
+            rgb, depth = result.packed
+            n, _, h, w = rgb.shape
+            response.count, response.channels, response.height, response.width = n, 4, h, w
+            response.patch_rgb = rgb.tobytes()
+            response.patch_depth = _float32_array(depth)
+        else:
+            n, c, h, w = result.patches.shape
+            response.count, response.channels, response.height, response.width = n, c, h, w
+            response.patches = _float32_array(result.patches)
         response.surface_z = array.array("d", result.surface_z.astype(float).tobytes())
         self.diagnostics.health.set("last request patches", n)
         return response
+
+
+def _float32_array(values) -> array.array:
+    flat = array.array("f")
+    flat.frombytes(values.astype("<f4", copy=False).tobytes())
+    return flat
 
 
 def _fail(response: Response, code: int, message: str) -> Response:

@@ -14,7 +14,7 @@ import numpy as np
 from scoop_perception import cell
 from scoop_perception.errors import InvalidInputError, OutsideError
 from scoop_perception.observation import Observation
-from scoop_perception.patches import PatchSpec, extract_patches
+from scoop_perception.patches import PatchSpec, extract_packed_patches, extract_patches
 from scoop_perception.tray_geometry import (
     GridSpec,
     HeightMap,
@@ -28,12 +28,14 @@ from scoop_perception.tray_geometry import (
 
 @dataclass(frozen=True)
 class PatchResult:
-    """patches (N, 4, out, out) float32; surface_z (N,) m; pixel_xy (N, 2); yaw_image (N,)."""
+    """patches (N, 4, out, out) float32 (None when extracted packed); surface_z (N,) m; pixel_xy
+    (N, 2); yaw_image (N,); packed: (uint8 (N, 3, out, out), float32 (N, 1, out, out)) or None."""
 
-    patches: np.ndarray
+    patches: np.ndarray | None
     surface_z: np.ndarray
     pixel_xy: np.ndarray
     yaw_image: np.ndarray
+    packed: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def check_starts(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, max_patches: int) -> tuple[np.ndarray, ...]:
@@ -87,8 +89,11 @@ class PatchExtractor:
                 self._height_maps.popitem(last=False)
         return result
 
-    def extract(self, observation: Observation, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> PatchResult:
-        """Patches and surface heights at tray starts (x, y, yaw), each (N,).
+    def extract(
+        self, observation: Observation, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, packed: bool = False
+    ) -> PatchResult:
+        """Patches and surface heights at tray starts (x, y, yaw), each (N,); ``packed``: the
+        patches in ``PatchResult.packed`` (``patches.extract_packed_patches``) instead.
 
         Raises:
             OutsideError: a start outside the tray or its pixel outside the image.
@@ -108,5 +113,8 @@ class PatchExtractor:
         if np.any(depth <= 0):
             raise OutsideError("a start lies behind the camera")
         yaw_image = yaw_tray_to_image(yaw, observation.T_tray_camera, observation.K, xyz)
+        if packed:
+            pair = extract_packed_patches(observation.rgb, observation.depth, uv, yaw_image, self.spec)
+            return PatchResult(None, z, uv, yaw_image, packed=pair)
         patches = extract_patches(observation.rgb, observation.depth, uv, yaw_image, self.spec)
         return PatchResult(patches=patches, surface_z=z, pixel_xy=uv, yaw_image=yaw_image)

@@ -27,11 +27,18 @@ Public API (stable; scoop_model imports it)
 - ``PatchSpec(extent_px=64, width_px=64, back_px=8, out_px=32, surface_window_px=5,
   min_valid_fraction=0.05)``; ``PatchSpec.channels == 4``.
 - ``extract_patches(rgb, depth_m, pixel_xy, yaw_image, spec=PatchSpec()) ->
-  float32 (N, 4, out_px, out_px)``.
+  float32 (N, 4, out_px, out_px)``; ``extract_packed_patches`` (same arguments) gives them
+  packed (below) without the float32 copy.
 - ``start_depth(depth_m, pixel_xy, spec) -> float32 (N,)``, the reference depth of each patch.
 - ``fill_invalid_depth(depth_m, spec) -> float32 (H, W)``, the hole filling used.
 - ``patch_sample_points(pixel_xy, yaw_image, spec) -> float32 (N, out, out, 2)``, the
   source (u, v) of every output pixel.
+- ``pack_patches(patches) -> (uint8 (N, 3, H, W), float32 (N, 1, H, W))`` and
+  ``unpack_patches(rgb, depth) -> float32 (N, 4, H, W)``: the compact form the graph sends
+  (colour as its uint8 levels: 2.3x fewer bytes), exact both ways for extracted patches.
+- ``pack_patches(patches) -> (uint8 (N, 3, H, W), float32 (N, 1, H, W))`` and
+  ``unpack_patches(rgb, depth) -> float32 (N, 4, H, W)``: the compact form the graph sends
+  (colour as its uint8 levels, 2.3x fewer bytes), exact both ways for extracted patches.
 Image yaw is measured from +u (right) towards +v (down); for the cell camera it is the
 negative of the tray yaw (see ``tray_geometry.yaw_tray_to_image``).
 """
@@ -47,6 +54,7 @@ from scoop_perception.errors import InvalidDepthError, InvalidImageError, Invali
 from scoop_perception.tray_geometry import fill_nearest, valid_depth_mask
 
 _MAX_MAP_SIDE = 32000
+_COLOUR_SCALE = np.float32(1.0 / 255.0)  # extraction and unpacking share it: bit-exact round trips
 
 
 @dataclass(frozen=True)
@@ -241,19 +249,33 @@ def extract_patches(
         InvalidInputError: malformed pixel_xy / yaw_image.
         OutsideError: a start pixel outside the image.
     """
+    return unpack_patches(*extract_packed_patches(rgb, depth_m, pixel_xy, yaw_image, spec))
+
+
+def extract_packed_patches(
+    rgb: np.ndarray,
+    depth_m: np.ndarray,
+    pixel_xy: np.ndarray,
+    yaw_image: np.ndarray,
+    spec: PatchSpec | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`extract_patches` in packed form: (uint8 (N, 3, out, out) colour levels, float32
+    (N, 1, out, out) relative depth, m); ``unpack_patches`` of it is ``extract_patches``'
+    result bit for bit. Same arguments and errors."""
     spec = spec or PatchSpec()
     rgb, depth_m = _check_images(rgb, depth_m)
     pixel_xy, yaw_image = _check_starts(pixel_xy, yaw_image, depth_m.shape)
     n_patches, n = len(pixel_xy), int(spec.out_px)
+    colour_out = np.empty((n_patches, 3, n, n), dtype=np.uint8)
+    depth_out = np.empty((n_patches, 1, n, n), dtype=np.float32)
     if n_patches == 0:
-        return np.zeros((0, spec.channels, n, n), dtype=np.float32)
+        return colour_out, depth_out
     depth_filled = fill_invalid_depth(depth_m, spec)
     reference = start_depth(depth_m, pixel_xy, spec, depth_filled)
     # One remap of the uint8 colour and one of the depth, over maps whose row i holds every
     # sample of patch i (remap treats map entries independently; OpenCV caps map sides at
     # 32767, hence blocks). Colour is resampled in uint8: rounding costs at most 0.5 / 255.
     map_u, map_v = _sample_maps(pixel_xy, yaw_image, spec)
-    patches = np.empty((n_patches, spec.channels, n, n), dtype=np.float32)
     for first in range(0, n_patches, _MAX_MAP_SIDE):
         block = slice(first, min(first + _MAX_MAP_SIDE, n_patches))
         count = block.stop - block.start
@@ -261,10 +283,45 @@ def extract_patches(
         height = cv2.remap(
             depth_filled, map_u[block], map_v[block], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
-        np.multiply(
-            colour.reshape(count, n, n, 3).transpose(0, 3, 1, 2),
-            np.float32(1.0 / 255.0),
-            out=patches[block, :3],
-        )
-        np.subtract(reference[block, None, None], height.reshape(count, n, n), out=patches[block, 3])
-    return patches
+        colour_out[block] = colour.reshape(count, n, n, 3).transpose(0, 3, 1, 2)
+        np.subtract(reference[block, None, None], height.reshape(count, n, n), out=depth_out[block, 0])
+    return colour_out, depth_out
+
+
+def pack_patches(patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4, H, W) float32 patches -> (uint8 (N, 3, H, W) colour levels, float32 (N, 1, H, W) depth).
+
+    Exact for patches from :func:`extract_patches` (their colour is a uint8 level times 1/255):
+    ``unpack_patches(*pack_patches(p))`` equals ``p`` bit for bit.
+
+    Raises:
+        InvalidInputError: not (N, 4, H, W), or a colour value off the 1/255 levels by more
+            than rounding (not an extracted patch: packing would change it).
+    """
+    p = np.asarray(patches, dtype=np.float32)
+    if p.ndim != 4 or p.shape[1] != 4:
+        raise InvalidInputError(f"patches must be (N, 4, H, W); got shape {p.shape}")
+    scaled = p[:, :3] * np.float32(255.0)
+    levels = np.rint(scaled)
+    if levels.size and not (
+        np.all(np.abs(scaled - levels) <= 1e-3) and levels.min() >= 0.0 and levels.max() <= 255.0
+    ):
+        raise InvalidInputError("patch colour is not on the 1/255 levels of an extracted patch")
+    return levels.astype(np.uint8), np.ascontiguousarray(p[:, 3:4])
+
+
+def unpack_patches(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """uint8 (N, 3, H, W) colour levels and float32 (N, 1, H, W) depth -> (N, 4, H, W) float32.
+
+    Raises:
+        InvalidInputError: the shapes do not fit together.
+    """
+    rgb, depth = np.asarray(rgb), np.asarray(depth, dtype=np.float32)
+    if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[1] != 3:
+        raise InvalidInputError(f"colour must be uint8 (N, 3, H, W); got {rgb.dtype} {rgb.shape}")
+    if depth.shape != (rgb.shape[0], 1, *rgb.shape[2:]):
+        raise InvalidInputError(f"depth must be {(rgb.shape[0], 1, *rgb.shape[2:])}; got {depth.shape}")
+    out = np.empty((rgb.shape[0], 4, *rgb.shape[2:]), dtype=np.float32)
+    np.multiply(rgb, _COLOUR_SCALE, out=out[:, :3])
+    out[:, 3:] = depth
+    return out

@@ -22,6 +22,7 @@ from scoop_perception.conversions import (
     depth_to_image_mm,
     rgb_to_image,
 )
+from scoop_perception.patches import unpack_patches
 from scoop_perception.synthetic_scene import SyntheticScoop, heightfield_points, render
 from scoop_perception.tray_geometry import GridSpec
 
@@ -128,6 +129,16 @@ def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
     assert 0.0 <= flat[:, :3].min() and flat[:, :3].max() <= 1.0
     # Yaw 0 drags towards +x, uphill: the depth channel rises along the patch (~1 mm per source px * slope).
     assert np.mean(flat[0, 3, :, -4:]) > np.mean(flat[0, 3, :, :4]) + 0.005
+    # Packed (what the mission asks for): uint8 colour levels and float32 depth, no float32
+    # patches, the same patches bit for bit in 2.3x fewer bytes.
+    request.packed = True
+    packed = call(patches, request, timeout=60)
+    assert packed.error_code == ExtractPatches.Response.SUCCESS and len(packed.patches) == 0
+    assert (packed.count, packed.channels, packed.height, packed.width) == (1440, 4, 32, 32)
+    rgb = np.frombuffer(bytes(packed.patch_rgb), dtype=np.uint8).reshape(1440, 3, 32, 32)
+    depth = np.asarray(packed.patch_depth, dtype=np.float32).reshape(1440, 1, 32, 32)
+    assert np.array_equal(unpack_patches(rgb, depth).view(np.uint32), flat.view(np.uint32))
+    assert (rgb.nbytes + depth.nbytes) * 2.25 < flat.nbytes  # 16 bytes a pixel -> 7
 
     # Bad requests get their codes; the node keeps serving.
     def extract(**fields):

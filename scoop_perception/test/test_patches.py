@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from scoop_perception.errors import InvalidDepthError, InvalidImageError, InvalidInputError, OutsideError
-from scoop_perception.patches import PatchSpec, extract_patches, patch_sample_points, start_depth
+from scoop_perception.patches import (
+    PatchSpec,
+    extract_packed_patches,
+    extract_patches,
+    pack_patches,
+    patch_sample_points,
+    start_depth,
+    unpack_patches,
+)
 
 H, W = 480, 640
 
@@ -155,3 +163,24 @@ def test_many_patches_match_one_by_one_and_handle_remap_limits() -> None:
     assert out.shape == (33000, 4, 2, 2)
     assert np.array_equal(out[-1], extract_patches(rgb, depth, many[-1:], [0.0], tiny)[0])
     assert extract_patches(rgb, depth, np.zeros((0, 2)), np.zeros(0)).shape == (0, 4, 32, 32)
+
+
+def test_packed_patches_are_the_float32_patches_bit_for_bit_and_packing_refuses_other_colour() -> None:
+    rng = np.random.default_rng(4)
+    rgb = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    depth = rng.uniform(0.85, 0.9, (120, 160)).astype(np.float32)
+    depth[10:20, 30:50] = 0.0  # holes are filled the same way in both forms
+    xy = np.column_stack([rng.uniform(20, 140, 50), rng.uniform(20, 100, 50)])
+    yaw = rng.uniform(-np.pi, np.pi, 50)
+    patches = extract_patches(rgb, depth, xy, yaw)
+    colour, rel = extract_packed_patches(rgb, depth, xy, yaw)
+    assert colour.dtype == np.uint8 and colour.shape == (50, 3, 32, 32) and rel.shape == (50, 1, 32, 32)
+    assert np.array_equal(unpack_patches(colour, rel).view(np.uint32), patches.view(np.uint32))
+    again = pack_patches(patches)
+    assert np.array_equal(again[0], colour) and np.array_equal(again[1], rel)
+    off_levels = patches.copy()
+    off_levels[0, 0, 0, 0] += 0.4 / 255.0  # not an extracted patch: packing would change it
+    with pytest.raises(InvalidInputError, match="1/255 levels"):
+        pack_patches(off_levels)
+    with pytest.raises(InvalidInputError, match="depth must be"):
+        unpack_patches(colour, rel[:-1])

@@ -19,6 +19,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from scoop_msgs.msg import ScoopAction, ScoopOutcome, ScoopTrajectory, StageTimes
+from scoop_perception.patches import unpack_patches
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import STAGES, Action, Attempt, OutcomeCode
 from scoop_planner.views import ramp, scoop_arrow
@@ -138,6 +139,24 @@ def patches_from_response(count: int, channels: int, height: int, width: int, da
             f"the patch extractor sent {flat.size} values for {count} x {channels} x {height} x {width} patches"
         )
     return flat.reshape(int(count), int(channels), int(height), int(width))
+
+
+def packed_patches_from_response(res) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(N, 4, H, W) float32 patches and the packed pair (uint8 (N, 3, H, W), float32 (N, 1, H, W))
+    of an ExtractPatches response to a ``packed`` request."""
+    n, h, w = int(res.count), int(res.height), int(res.width)
+    rgb = (
+        np.frombuffer(memoryview(res.patch_rgb), dtype=np.uint8)
+        if len(res.patch_rgb)
+        else np.zeros(0, np.uint8)
+    )
+    depth = patches_from_response(n, 1, h, w, res.patch_depth)
+    if int(res.channels) != 4 or rgb.size != n * 3 * h * w:
+        raise PlannerError(
+            f"the patch extractor sent {rgb.size} colour levels for {n} x {res.channels} x {h} x {w} packed patches"
+        )
+    rgb = rgb.reshape(n, 3, h, w)
+    return unpack_patches(rgb, depth), (rgb, depth)
 
 
 # == trajectory node ==============================================================================

@@ -53,7 +53,9 @@ DEFAULT_MAX_ATTEMPTS = 20
 MAX_THRESHOLD_VOLUME = 1.0  # m^3: above what any tray holds (the cell's is 0.9 x 0.6 x 0.2 m)
 MAX_GAMMA = 100.0  # the largest UCB weight a goal may ask for (as the node's default_gamma)
 # The stages of an attempt, in order (Attempt.timings keys; scoop_msgs/StageTimes fields).
-STAGES = ("observe", "patches", "score", "rank", "plan", "execute", "measure", "record")
+STAGES = ("move", "observe", "patches", "score", "rank", "plan", "execute", "measure", "record")
+# The stages that are arm motion; the rest is the attempt's overhead (issue: under 1 s).
+MOTION_STAGES = ("move", "execute")
 
 
 class StageError(PlannerError):
@@ -78,10 +80,13 @@ class Action:
 
 @dataclass(frozen=True)
 class Patches:
-    """Patches at the grid's P distinct starts: (P, C, H, W) float32 and (P,) surface z (m)."""
+    """Patches at the grid's P distinct starts: (P, C, H, W) float32 and (P,) surface z (m);
+    ``packed``, when the port received them so, the same patches as the patch node sent them
+    (uint8 (P, 3, H, W) colour levels, float32 (P, 1, H, W) depth), to pass on unchanged."""
 
     patches: np.ndarray
     surface_z: np.ndarray
+    packed: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -228,12 +233,16 @@ class Decision:
 
 
 def format_stage_times(timings: dict[str, float]) -> str:
-    """One attempt's stage times as a line, in stage order: ``observe 0.41 s, patches 0.12 s, ...,
-    total 9.80 s (outside execute 1.22 s)``; stages not in ``timings`` are left out."""
+    """One attempt's stage times as a line, in stage order: ``move 5.90 s, observe 0.41 s, ...,
+    total 19.80 s (overhead outside arm motion 1.22 s)``; stages not in ``timings`` are left out."""
     parts = [f"{stage} {timings[stage]:.2f} s" for stage in STAGES if stage in timings]
     total = sum(timings.get(stage, 0.0) for stage in STAGES)
-    overhead = total - timings.get("execute", 0.0)
-    return ", ".join([*parts, f"total {total:.2f} s (outside execute {overhead:.2f} s)"])
+    return ", ".join([*parts, f"total {total:.2f} s (overhead outside arm motion {overhead(timings):.2f} s)"])
+
+
+def overhead(timings: dict[str, float]) -> float:
+    """An attempt's time outside arm motion (s): every stage but MOTION_STAGES."""
+    return float(sum(v for stage, v in timings.items() if stage in STAGES and stage not in MOTION_STAGES))
 
 
 class MissionPorts(Protocol):
@@ -520,8 +529,13 @@ class Mission:
     def _attempt(self) -> MissionResult | None:
         n = self.executed + 1
         timings: dict[str, float] = {}
-        t0 = time.perf_counter()
         self._stage("observing")
+        clear_view = getattr(self.ports, "clear_view", None)  # ports whose arm may block the camera
+        if clear_view is not None:
+            t0 = time.perf_counter()
+            clear_view()
+            timings["move"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         observation = self.ports.observe()
         timings["observe"] = time.perf_counter() - t0
         if self.should_cancel():

@@ -182,6 +182,13 @@ PARAMETERS = (
         "name of the service planning the move to the observing pose (timeout: timeouts.plan)",
     ),
     Param(
+        "patches.packed",
+        "bool",
+        _DEFAULT_PORTS.packed_patches,
+        "ask /scoop_patches for packed patches (uint8 colour levels + float32 depth, exact, 2.3x "
+        "fewer bytes) and pass them on to the scorer packed; false: float32 both ways",
+    ),
+    Param(
         "observe.clear_view",
         "bool",
         _DEFAULT_PORTS.clear_view,
@@ -380,6 +387,7 @@ class MissionNode(Node):
             max_force=float(v("execute.max_force")),
             max_tracking_error=float(v("execute.max_tracking_error")),
             clear_view=bool(v("observe.clear_view")),
+            packed_patches=bool(v("patches.packed")),
             q_observe=tuple(float(q) for q in v("cell.q_observe")),
         )
 

@@ -45,6 +45,7 @@ from scoop_planner.conversions import (
     float32_array,
     float64_array,
     joints_from_joint_state,
+    packed_patches_from_response,
     patches_from_response,
 )
 from scoop_planner.errors import PlannerError
@@ -84,6 +85,7 @@ class PortConfig:
     joint_states: str = "/joint_states"
     capture_timeout: float = 15.0
     patches_timeout: float = 30.0
+    packed_patches: bool = True  # ask /scoop_patches for packed patches and pass them on packed
     score_timeout: float = 60.0
     plan_timeout: float = 15.0
     plan_first_timeout: float = 60.0  # a ranked list: up to max_screen_tries screens and max_plan_tries plans
@@ -312,10 +314,13 @@ class RosPorts:
         )
 
     # -- ports --------------------------------------------------------------------------------
-    def observe(self) -> Observation:
-        """Capture the tray, first moving the arm out of the camera's view (``config.clear_view``)."""
+    def clear_view(self) -> None:
+        """Move the arm out of the camera's view, to ``config.q_observe`` (``config.clear_view``)."""
         if self.config.clear_view and not self._at_observe():
             self._free_move(self._plan_to_observe, "move to the observing pose", max_force=None)
+
+    def observe(self) -> Observation:
+        """Capture the tray (the mission first calls :meth:`clear_view`)."""
         req = CaptureObservation.Request()
         end = time.monotonic() + self.config.capture_timeout
         while True:  # no synchronised pair yet (a loaded machine, a fresh terrain render): ask again
@@ -343,6 +348,7 @@ class RosPorts:
         req.x = float64_array(grid.start_x)
         req.y = float64_array(grid.start_y)
         req.yaw = float64_array(grid.start_yaw)
+        req.packed = self.config.packed_patches
         res = self._call(
             self._patches, req, self.config.patches_timeout, MissionCode.PERCEPTION_FAILED, "patch extraction"
         )
@@ -350,9 +356,13 @@ class RosPorts:
             raise StageError(
                 MissionCode.PERCEPTION_FAILED, f"patch extraction failed ({res.error_code}): {res.error_msg}"
             )
+        packed = None
         try:
-            patches = patches_from_response(res.count, res.channels, res.height, res.width, res.patches)
-        except PlannerError as err:
+            if len(res.patch_rgb) or len(res.patch_depth):
+                patches, packed = packed_patches_from_response(res)
+            else:
+                patches = patches_from_response(res.count, res.channels, res.height, res.width, res.patches)
+        except (PlannerError, PerceptionError) as err:
             raise StageError(MissionCode.PERCEPTION_FAILED, str(err)) from err
         surface = np.asarray(res.surface_z, dtype=np.float64)
         if patches.shape[0] != grid.n_starts or surface.shape != (grid.n_starts,):
@@ -361,7 +371,7 @@ class RosPorts:
                 f"patch extraction returned {patches.shape[0]} patches and {surface.size} heights "
                 f"for {grid.n_starts} starts",
             )
-        return Patches(patches, surface)
+        return Patches(patches, surface, packed)
 
     def score(
         self, observation: Observation, patches: Patches, grid: ActionGrid, support: SupportSet
@@ -371,7 +381,10 @@ class RosPorts:
         req.model = self.model
         req.observation_id = observation.observation_id
         req.channels, req.height, req.width = (int(v) for v in p.shape[1:])
-        req.patches = float32_array(p)
+        if patches.packed is not None:  # passed on as the patch node sent them: 2.3x fewer bytes
+            req.patch_rgb, req.patch_depth = patches.packed[0].tobytes(), float32_array(patches.packed[1])
+        else:
+            req.patches = float32_array(p)
         req.patch_index = grid.patch_index.astype(np.uint32).tolist()
         req.scoop_depth = float64_array(grid.depth)
         req.stiffness = grid.stiffness.astype(np.uint8).tobytes()

@@ -174,11 +174,13 @@ def _to_rosidl(decoded: Any, msg_class: type, missing: list[str] | None = None) 
         if "/" in inner:
             package, cname = inner.split("/")
             cls = getattr(__import__(f"{package}.msg", fromlist=[cname]), cname)
-            value = (
-                [_to_rosidl(v, cls) for v in value]
-                if type_name.startswith("sequence")
-                else _to_rosidl(value, cls)
-            )
+            if type_name.startswith("sequence"):
+                value = [_to_rosidl(v, cls) for v in value]
+            else:  # a nested message's missing fields go to ``missing`` as "name.field"
+                inner_missing: list[str] = []
+                value = _to_rosidl(value, cls, inner_missing)
+                if missing is not None:
+                    missing.extend(f"{name}.{field}" for field in inner_missing)
         elif type_name.startswith("sequence<float>"):
             value = array.array("f", value)
         elif isinstance(value, (bytes, bytearray)) and type_name.startswith("sequence"):
@@ -459,12 +461,12 @@ def _file_codec(a: _Attempt, topic: str, msg_class: type) -> _Codec:
 
 def _decode_outcome(a: _Attempt) -> ScoopOutcome:
     """An attempt's outcome, decoded with the definition its file stores (records written
-    before ScoopOutcome had stage_times read with every stage time NaN), its record time
+    before ScoopOutcome had stage_times, or a stage, read with those stage times NaN), its record time
     from the attempt's TIMES_METADATA."""
     missing: list[str] = []
     outcome = _file_codec(a, OUTCOME_TOPIC, ScoopOutcome).decode(a.messages[OUTCOME_TOPIC].data, missing)
-    if "stage_times" in missing:
-        for stage in STAGE_FIELDS:
+    for stage in STAGE_FIELDS:  # a stage the record's definition lacks was not timed
+        if "stage_times" in missing or f"stage_times.{stage}" in missing:
             setattr(outcome.stage_times, stage, math.nan)
     for stage, text in a.times.items():
         if stage in STAGE_FIELDS:

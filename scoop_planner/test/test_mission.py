@@ -55,6 +55,9 @@ class FakeWorld:
         self.last_action = None
         self.observations = 0
 
+    def clear_view(self):  # the arm would be moved out of the camera's view (timed as "move")
+        self.cleared = getattr(self, "cleared", 0) + 1
+
     def observe(self):
         self.events.append("observe")
         self.observations += 1
@@ -463,7 +466,7 @@ def test_every_attempt_times_each_stage_and_the_record_time_follows_the_record()
     assert [n for n, _ in after_record] == [1, 2]
     assert all("record" in times for _, times in after_record)
     line = format_stage_times(result.attempts[0].timings)
-    assert line.startswith("observe ") and "record " in line and "outside execute" in line
+    assert line.startswith("move ") and "record " in line and "overhead outside arm motion" in line
 
 
 def test_vol_max_times_its_height_map_as_patches_and_a_planning_failure_stops_before_execute():
@@ -473,9 +476,20 @@ def test_vol_max_times_its_height_map_as_patches_and_a_planning_failure_stops_be
     world = FakeWorld()
     world.plan_fail.add("all")
     result, _ = run(world, budget=1, batch_planning=False)
-    assert set(result.attempts[0].timings) == {"observe", "patches", "score", "rank", "plan", "record"}
+    assert set(result.attempts[0].timings) == {
+        "move",
+        "observe",
+        "patches",
+        "score",
+        "rank",
+        "plan",
+        "record",
+    }
 
 
-def test_format_stage_times_counts_the_overhead_outside_execute():
-    line = format_stage_times({"observe": 0.5, "execute": 8.0, "measure": 0.25})
-    assert line == "observe 0.50 s, execute 8.00 s, measure 0.25 s, total 8.75 s (outside execute 0.75 s)"
+def test_format_stage_times_counts_the_overhead_outside_arm_motion():
+    line = format_stage_times({"move": 6.0, "observe": 0.5, "execute": 8.0, "measure": 0.25})
+    assert line == (
+        "move 6.00 s, observe 0.50 s, execute 8.00 s, measure 0.25 s, total 14.75 s "
+        "(overhead outside arm motion 0.75 s)"
+    )
