@@ -8,20 +8,30 @@ from __future__ import annotations
 
 import array
 import math
+from typing import Any
 
+import cv2
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from scoop_msgs.msg import ScoopAction, ScoopOutcome, ScoopTrajectory, StageTimes
+from scoop_perception.conversions import (
+    camera_info_from_intrinsics,
+    depth_to_image,
+    depth_to_image_mm,
+    pose_msg_from_matrix,
+    seconds_to_stamp,
+)
+from scoop_perception.observation import Observation
 from scoop_planner.errors import PlannerError
-from scoop_planner.mission import STAGES, Action, Attempt, OutcomeCode
-from scoop_planner.views import ramp, scoop_arrow
+from scoop_planner.mission import STAGES, Action, Attempt, Decision, OutcomeCode
+from scoop_planner.views import colour_map, posterior_maps, ramp, scoop_arrow, top_candidates
 
 # == mission node =================================================================================
 
@@ -337,3 +347,98 @@ def tool_path_from_plan(plan: ScoopTrajectory) -> Path:
         o.x, o.y, o.z, o.w = (float(v) for v in pose[3:])
         out.poses.append(ps)
     return out
+
+
+# == mission node: one decision's and one observation's messages (published and recorded) =========
+POSTERIOR_LAYERS = ("ucb", "mean", "std")
+IMAGE_FORMATS = ("png", "jpeg")  # sensor_msgs/CompressedImage formats of the recorded RGB
+DEPTH_ENCODINGS = ("32FC1", "16UC1")  # recorded depth: metres as float32, or millimetres as uint16
+
+
+def decision_messages(
+    d: Decision,
+    threshold_volume: float,
+    stamp: Time,
+    top_k: int = 10,
+    cell_px: int = 16,
+    posterior: bool = True,
+    markers: bool = True,
+    trajectory: bool = True,
+    tray_frame: str = "tray",
+) -> dict[str, Any]:
+    """What the planner believed at one decision, as messages keyed by their topic under the
+    mission node (``posterior/<ucb|mean|std>`` rgb8 and ``posterior/<layer>/raw`` 32FC1, m^3, in
+    ``tray_frame``; ``decision_markers``; ``planned_trajectory`` and ``planned_path`` in the plan's
+    frame when a plan exists). ``top_k``: candidates drawn besides the chosen action;
+    ``cell_px``: pixels per grid cell of the rgb8 images; the flags leave groups out."""
+    out: dict[str, Any] = {}
+    if posterior:
+        maps = posterior_maps(d.grid, d.ranking)
+        for layer, values in zip(POSTERIOR_LAYERS, (maps.acquisition, maps.mean, maps.std), strict=True):
+            out[f"posterior/{layer}"] = rgb8_image(colour_map(values, cell_px), tray_frame, stamp)
+            out[f"posterior/{layer}/raw"] = float_image(values, tray_frame, stamp)
+    if markers:
+
+        def action(index: int) -> tuple[float, float, float, float, float]:
+            x, y, yaw, depth, _stiffness = d.grid.action(index)
+            return x, y, yaw, depth, float(d.surface[d.grid.patch_index[index]])
+
+        others = [i for i in top_candidates(d.grid, d.ranking, top_k + 1) if i != d.index][:top_k]
+        chosen = action(d.index) if d.plan is not None else None
+        out["decision_markers"] = decision_markers(
+            chosen, [action(i) for i in others], d.earlier, threshold_volume, tray_frame, stamp
+        )
+    if trajectory and d.plan is not None:
+        out["planned_trajectory"] = joint_trajectory_from_plan(d.plan)
+        out["planned_path"] = tool_path_from_plan(d.plan)
+    return out
+
+
+def compressed_image(
+    rgb: np.ndarray, image_format: str, frame_id: str, stamp: Time, jpeg_quality: int = 90
+) -> CompressedImage:
+    """A (H, W, 3) uint8 RGB image as sensor_msgs/CompressedImage, format ``png`` (lossless) or
+    ``jpeg`` (``jpeg_quality`` 1-100), encoded with opencv."""
+    if image_format not in IMAGE_FORMATS:
+        raise PlannerError(f"image format {image_format!r}: use one of {', '.join(IMAGE_FORMATS)}")
+    arr = np.ascontiguousarray(rgb, dtype=np.uint8)
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise PlannerError(f"rgb image of shape {arr.shape}: expected (H, W, 3)")
+    options = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if image_format == "jpeg" else []
+    ok, data = cv2.imencode(".png" if image_format == "png" else ".jpg", arr[..., ::-1], options)
+    if not ok:
+        raise PlannerError(f"opencv could not encode a {arr.shape[1]}x{arr.shape[0]} image as {image_format}")
+    return CompressedImage(
+        header=Header(stamp=stamp, frame_id=frame_id), format=image_format, data=data.tobytes()
+    )
+
+
+def rgb_from_compressed(data: bytes) -> np.ndarray:
+    """The (H, W, 3) uint8 RGB image of a CompressedImage's bytes (png or jpeg)."""
+    image = cv2.imdecode(np.frombuffer(bytes(data), dtype=np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise PlannerError(f"{len(data)} bytes are not a png or jpeg image")
+    return np.ascontiguousarray(image[..., ::-1])
+
+
+def observation_messages(
+    observation: Observation, image_format: str = "png", depth_encoding: str = "32FC1", jpeg_quality: int = 90
+) -> dict[str, Any]:
+    """An observation as standard messages, stamped with its colour image's stamp: ``rgb``
+    (CompressedImage), ``depth`` (Image, 32FC1 m or 16UC1 mm; no data = NaN or 0) and
+    ``camera_info`` (CameraInfo, K) in the camera's optical frame, and ``camera_pose``
+    (PoseStamped: that frame's pose in the tray frame)."""
+    if depth_encoding not in DEPTH_ENCODINGS:
+        raise PlannerError(f"depth encoding {depth_encoding!r}: use one of {', '.join(DEPTH_ENCODINGS)}")
+    stamp = seconds_to_stamp(observation.stamp)
+    header = Header(stamp=stamp, frame_id=observation.frame_id)
+    h, w = observation.depth.shape
+    depth = depth_to_image if depth_encoding == "32FC1" else depth_to_image_mm
+    return {
+        "rgb": compressed_image(observation.rgb, image_format, observation.frame_id, stamp, jpeg_quality),
+        "depth": depth(observation.depth, header),
+        "camera_info": camera_info_from_intrinsics(observation.K, w, h, header),
+        "camera_pose": PoseStamped(
+            header=Header(stamp=stamp, frame_id="tray"), pose=pose_msg_from_matrix(observation.T_tray_camera)
+        ),
+    }

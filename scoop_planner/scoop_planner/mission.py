@@ -215,6 +215,7 @@ class Decision:
         surface: (P,) terrain height at the grid's starts, m (tray frame).
         plan: the plan of the chosen action (the ports' object), None if none planned.
         earlier: every outcome of the mission before this attempt.
+        observation: the observation the decision was made on.
     """
 
     attempt: int
@@ -225,6 +226,7 @@ class Decision:
     surface: np.ndarray
     plan: Any
     earlier: list[Attempt]
+    observation: Observation | None = None
 
 
 def format_stage_times(timings: dict[str, float]) -> str:
@@ -565,7 +567,9 @@ class Mission:
         if plan is None:  # report the best-ranked action
             index, rank = ranking.best(0), 0
         if self.decided is not None:
-            self.decided(Decision(n, self.grid, ranking, index, rank, surface, plan, list(self.attempts)))
+            self.decided(
+                Decision(n, self.grid, ranking, index, rank, surface, plan, list(self.attempts), observation)
+            )
         outcome = self._outcome(n, observation, ranking, index, rank, surface, timings)
         if self.spec.uses_model:
             self._belief(outcome, ranking, index, rank)

@@ -11,10 +11,15 @@ What the planner believes, at each decision (latched: reliable, transient local,
 - ``~/decision_markers`` (visualization_msgs/MarkerArray, frame ``tray``): the chosen action,
   the top-k candidates and every earlier attempt coloured by its measured volume;
 - ``~/planned_trajectory`` (trajectory_msgs/JointTrajectory) and ``~/planned_path``
-  (nav_msgs/Path), frame ``base_link``: the planned scoop the arm driver is sent. One mission at a time (a second goal is
-rejected while one runs). Each outcome is appended to the mission's MCAP record
-(``<record_dir>/<mission_id>.mcap``, fsync'd) before it is published and before the next
-decision. A goal naming a mission id that has a record resumes that mission: its attempts
+  (nav_msgs/Path), frame ``base_link``: the planned scoop the arm driver is sent.
+
+One mission at a time (a second goal is rejected while one runs). Each outcome is appended to
+the mission's MCAP record (``<record_dir>/<mission_id>.mcap``, fsync'd) before it is published
+and before the next decision, with the attempt's views (scoop_planner.mission_recorder; the
+``record.*`` parameters switch them off): the observation (compressed RGB, depth, intrinsics,
+camera pose), the posterior images, markers, planned trajectory and tool path above, and what
+the node receives on ``topics.current_pose``, ``topics.wrench`` and ``joint_states_topic``
+while the scoop executes. A goal naming a mission id that has a record resumes that mission: its attempts
 and support set are rebuilt from the record (after a crash of this node, send the same goal
 again).
 
@@ -25,15 +30,18 @@ messages and wires the ROS ports (scoop_planner.mission_ports).
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -45,13 +53,11 @@ from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_node.health import Level
 from scoop_planner.action_grid import GridSpec, TrayBounds, deployment_grid
 from scoop_planner.conversions import (
+    DEPTH_ENCODINGS,
+    IMAGE_FORMATS,
+    POSTERIOR_LAYERS,
     attempt_from_outcome,
     attempt_to_outcome,
-    decision_markers,
-    float_image,
-    joint_trajectory_from_plan,
-    rgb8_image,
-    tool_path_from_plan,
 )
 from scoop_planner.decision import POLICIES, policy_spec
 from scoop_planner.errors import PlannerError
@@ -74,7 +80,7 @@ from scoop_planner.mission_record import (
     record_path,
     validate_mission_id,
 )
-from scoop_planner.views import colour_map, posterior_maps, top_candidates
+from scoop_planner.mission_recorder import MissionRecorder, RecordOptions
 
 OUTCOMES_TOPIC = "/scoop/outcomes"
 TRAY_FRAME = "tray"
@@ -95,6 +101,17 @@ def _policy(name: str) -> str:
 
 def _not_empty(text: str) -> str:
     return "" if text.strip() else "record_dir is empty: give a directory for the mission records"
+
+
+def _one_of(choices: tuple[str, ...]) -> Callable[[str], str]:
+    def check(text: str) -> str:
+        return "" if text in choices else f"{text!r}: use one of {', '.join(choices)}"
+
+    return check
+
+
+def _topic_name(text: str) -> str:
+    return "" if text.startswith("/") and " " not in text else f"{text!r}: give an absolute topic name"
 
 
 PARAMETERS = (
@@ -251,9 +268,65 @@ PARAMETERS = (
     ),
     Param("view.top_k", "int", 10, "candidates drawn besides the chosen action", range=(0, 200)),
     Param("view.cell_px", "int", 16, "pixels per grid cell of the rgb8 posterior images", range=(1, 128)),
+    Param(
+        "record.observation",
+        "bool",
+        True,
+        "record each attempt's observation: ~/observation/rgb/compressed (CompressedImage), ~/observation/depth "
+        "(Image), ~/observation/camera_info, ~/observation/camera_pose (the optical frame in the tray frame)",
+    ),
+    Param(
+        "record.image_format",
+        "str",
+        "png",
+        "format of the recorded RGB: png (lossless, ~0.9 MB at 640x480) or jpeg",
+        check=_one_of(IMAGE_FORMATS),
+        constraint="png or jpeg",
+    ),
+    Param("record.jpeg_quality", "int", 90, "quality of a jpeg RGB", range=(1, 100)),
+    Param(
+        "record.depth_encoding",
+        "str",
+        "32FC1",
+        "encoding of the recorded depth: 32FC1 (m) or 16UC1 (mm, half the size)",
+        check=_one_of(DEPTH_ENCODINGS),
+        constraint="32FC1 or 16UC1",
+    ),
+    Param("record.posterior", "bool", True, "record each decision's posterior images (as ~/posterior/*)"),
+    Param("record.markers", "bool", True, "record each decision's ~/decision_markers"),
+    Param("record.trajectory", "bool", True, "record each plan's ~/planned_trajectory and ~/planned_path"),
+    Param(
+        "record.execution",
+        "bool",
+        True,
+        "record what arrives on topics.current_pose, topics.wrench and joint_states_topic while the scoop executes",
+    ),
+    Param(
+        "record.max_stream_messages",
+        "int",
+        50000,
+        "most messages of those topics (together) recorded per attempt",
+        range=(0, 10_000_000),
+    ),
+    Param(
+        "topics.current_pose",
+        "str",
+        "/cartesian_compliance_controller/current_pose",
+        "the executed tool pose (geometry_msgs/PoseStamped, base_link; read at start)",
+        check=_topic_name,
+        constraint="an absolute topic name",
+    ),
+    Param(
+        "topics.wrench",
+        "str",
+        "/force_torque_sensor_broadcaster/wrench",
+        "the F/T sensor's wrench (geometry_msgs/WrenchStamped; read at start)",
+        check=_topic_name,
+        constraint="an absolute topic name",
+    ),
     *DIAGNOSTIC_PARAMETERS,
 )
-POSTERIOR_LAYERS = ("ucb", "mean", "std")
+VIEW_GROUPS = ("posterior", "markers", "trajectory")  # view.* and record.* switches of a decision
 JOINT_STATES_MAX_AGE_S = 2.0  # /joint_states older than this make /diagnostics WARN
 
 
@@ -283,14 +356,37 @@ class MissionNode(Node):
         latched = QoSProfile(  # the last decision stays visible to a viewer that connects later
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        self._posterior_pubs = {
-            (layer, kind): self.create_publisher(Image, f"~/posterior/{layer}{suffix}", latched)
+        # decision_messages key -> publisher of ~/<key>
+        self._view_pubs = {
+            f"posterior/{layer}{suffix}": self.create_publisher(
+                Image, f"~/posterior/{layer}{suffix}", latched
+            )
             for layer in POSTERIOR_LAYERS
-            for kind, suffix in (("rgb", ""), ("raw", "/raw"))
+            for suffix in ("", "/raw")
         }
-        self._markers_pub = self.create_publisher(MarkerArray, "~/decision_markers", latched)
-        self._trajectory_pub = self.create_publisher(JointTrajectory, "~/planned_trajectory", latched)
-        self._path_pub = self.create_publisher(PathMsg, "~/planned_path", latched)
+        self._view_pubs["decision_markers"] = self.create_publisher(
+            MarkerArray, "~/decision_markers", latched
+        )
+        self._view_pubs["planned_trajectory"] = self.create_publisher(
+            JointTrajectory, "~/planned_trajectory", latched
+        )
+        self._view_pubs["planned_path"] = self.create_publisher(PathMsg, "~/planned_path", latched)
+        # The arm's state during a scoop, for the record: raw CDR bytes, kept as received.
+        self._recorder: MissionRecorder | None = None
+        streams = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        for param, msg_class in (
+            ("topics.current_pose", PoseStamped),
+            ("topics.wrench", WrenchStamped),
+            ("joint_states_topic", JointState),
+        ):
+            topic = str(self.get_parameter(param).value)
+            self.create_subscription(
+                msg_class,
+                topic,
+                lambda data, topic=topic, msg_class=msg_class: self._on_stream(topic, msg_class, data),
+                streams,
+                raw=True,
+            )
         self._server = ActionServer(
             self,
             CollectSample,
@@ -349,6 +445,23 @@ class MissionNode(Node):
         except (PlannerError, TypeError, ValueError) as err:
             return str(err)
         return ""
+
+    def _record_options(self) -> RecordOptions:
+        v = self._value
+        return RecordOptions(
+            **{k: bool(v(f"record.{k}")) for k in ("observation", *VIEW_GROUPS, "execution")},
+            image_format=str(v("record.image_format")),
+            jpeg_quality=int(v("record.jpeg_quality")),
+            depth_encoding=str(v("record.depth_encoding")),
+            max_stream_messages=int(v("record.max_stream_messages")),
+            top_k=int(v("view.top_k")),
+            cell_px=int(v("view.cell_px")),
+        )
+
+    def _on_stream(self, topic: str, msg_class: type, data: bytes) -> None:
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.stream(topic, msg_class, data)
 
     def _record_dir(self) -> Path:
         return Path(str(self.get_parameter("record_dir").value)).expanduser()
@@ -467,11 +580,20 @@ class MissionNode(Node):
             )
         except PlannerError as err:
             return self._fail(goal_handle, MissionCode.RECORD_FAILED, str(err), mission_id)
+        recorder = MissionRecorder(
+            writer, goal.threshold_volume, self._record_options(), node=self.get_fully_qualified_name()
+        )
+        self._recorder = recorder
 
         def record(attempt: Attempt, patch) -> None:
             msg = attempt_to_outcome(attempt, mission_id)
-            writer.append(msg, patch)  # durable first ...
+            recorder.record(msg, patch)  # durable first, with the attempt's views ...
             self._publisher.publish(msg)  # ... then published
+            if recorder.dropped:
+                log.warning(
+                    f"[{mission_id}] attempt {attempt.attempt}: {recorder.dropped} arm messages not recorded "
+                    "(record.max_stream_messages)"
+                )
             log.info(
                 f"[{mission_id}] attempt {attempt.attempt}: x={attempt.action.x:+.3f} y={attempt.action.y:+.3f} "
                 f"yaw={np.degrees(attempt.action.yaw):.0f}deg d={attempt.action.depth:.3f} "
@@ -487,6 +609,7 @@ class MissionNode(Node):
             log.info(f"[{mission_id}] attempt {attempt.attempt} stages: {stages}")
 
         def feedback(attempt: int, stage: str, last: Attempt | None, best: float) -> None:
+            recorder.stage(stage)  # the arm's topics are recorded while the scoop executes
             self.diagnostics.health.set_state(
                 Level.OK, f"mission {mission_id}: attempt {attempt} {stage} (best {best * 1e6:.1f} cm^3)"
             )
@@ -518,61 +641,46 @@ class MissionNode(Node):
             batch_planning=bool(self.get_parameter("screen_plans").value),
             calibrate=bool(self.get_parameter("calibrate_on_start").value),
             recorded=recorded,
-            decided=lambda d: self._publish_decision(d, goal.threshold_volume),
+            decided=lambda d: self._publish_decision(d, recorder),
         )
         log.info(
             f"mission {mission_id}: B = {goal.threshold_volume * 1e6:.1f} cm^3, budget {goal.max_attempts}, "
             f"policy {goal.policy}, gamma {goal.gamma}, {len(grid)} actions"
         )
+        result: MissionResult | None = None
         try:
             result = mission.run()
         except Exception as err:
             log.error(f"mission {mission_id} stopped by an internal error: {err!r}")
             result = MissionResult(MissionCode.EXECUTION_FAILED, f"internal error: {err!r}", mission.attempts)
         finally:
+            self._recorder = None
             try:
-                writer.close()
+                recorder.close(result)  # with how the mission ended
             except Exception as err:
                 log.error(f"closing the record {path}: {err}")
         return self._finish(goal_handle, result, mission_id, path)
 
-    def _publish_decision(self, d: Decision, threshold_volume: float) -> None:
-        """What the planner believed at this decision, on the view topics the parameters switch
-        on; a view that fails is logged and reported on /diagnostics, the mission goes on."""
+    def _publish_decision(self, d: Decision, recorder: MissionRecorder) -> None:
+        """What the planner believed at this decision, on the view topics the ``view.*``
+        parameters switch on, and into the attempt's record views (``record.*``); a view that
+        fails is logged and reported on /diagnostics, the mission goes on."""
         try:
-            self._publish_views(d, threshold_volume)
+            t = time.perf_counter()
+            live = {k: bool(self.get_parameter(f"view.{k}").value) for k in VIEW_GROUPS}
+            kept = {k: getattr(recorder.options, k) for k in VIEW_GROUPS}
+            built = recorder.decision_messages(d, **{k: live[k] or kept[k] for k in VIEW_GROUPS})
+            for key, msg in built.items():
+                group = "posterior" if key.startswith("posterior/") else "markers"
+                group = "trajectory" if key.startswith("planned_") else group
+                if live[group]:
+                    self._view_pubs[key].publish(msg)
+            recorder.decided(d, built)
+            self.diagnostics.health.set("views", f"attempt {d.attempt}: {time.perf_counter() - t:.3f} s")
         except Exception as err:
             why = f"publishing the views of attempt {d.attempt} failed: {type(err).__name__}: {err}"
             self.diagnostics.health.error(why)
             self.get_logger().error(why)
-
-    def _publish_views(self, d: Decision, threshold_volume: float) -> None:
-        stamp = self.get_clock().now().to_msg()
-        if self.get_parameter("view.posterior").value:
-            maps = posterior_maps(d.grid, d.ranking)
-            cell_px = int(self.get_parameter("view.cell_px").value)
-            for layer, values in zip(POSTERIOR_LAYERS, (maps.acquisition, maps.mean, maps.std), strict=True):
-                self._posterior_pubs[(layer, "rgb")].publish(
-                    rgb8_image(colour_map(values, cell_px), TRAY_FRAME, stamp)
-                )
-                self._posterior_pubs[(layer, "raw")].publish(float_image(values, TRAY_FRAME, stamp))
-        if self.get_parameter("view.markers").value:
-
-            def action(index: int) -> tuple[float, float, float, float, float]:
-                x, y, yaw, depth, _stiffness = d.grid.action(index)
-                return x, y, yaw, depth, float(d.surface[d.grid.patch_index[index]])
-
-            k = int(self.get_parameter("view.top_k").value)
-            others = [i for i in top_candidates(d.grid, d.ranking, k + 1) if i != d.index][:k]
-            chosen = action(d.index) if d.plan is not None else None
-            self._markers_pub.publish(
-                decision_markers(
-                    chosen, [action(i) for i in others], d.earlier, threshold_volume, TRAY_FRAME, stamp
-                )
-            )
-        if self.get_parameter("view.trajectory").value and d.plan is not None:
-            self._trajectory_pub.publish(joint_trajectory_from_plan(d.plan))
-            self._path_pub.publish(tool_path_from_plan(d.plan))
 
     def _finish(
         self, goal_handle, result: MissionResult, mission_id: str, path: Path

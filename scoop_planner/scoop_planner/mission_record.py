@@ -9,9 +9,15 @@ the mission makes its next decision:
   sample, so a resumed mission rebuilds exactly the support set it had, without any
   service and even if the patch extractor changed since.
 - ``/scoop/outcomes`` (scoop_msgs/msg/ScoopOutcome): the outcome as published.
+- before them, the attempt's *views* (:class:`ViewMessage`; optional, any rosidl message type,
+  each channel with its full ros2msg definition): what an operator's tools draw of the attempt,
+  e.g. the observation's images, the posterior images, the decision markers, the planned
+  trajectory and the arm's pose, wrench and joint states during the scoop (which ones is the
+  mission node's ``record.*`` parameters; scoop_planner.mission_recorder builds them). They
+  carry their own log times (when the mission node had them); no decision depends on them.
 
-Both messages of an attempt carry the attempt number as the MCAP message ``sequence`` and
-the same log time. The outcome carries the attempt's stage times (``stage_times``) but for
+Every message of an attempt carries the attempt number as the MCAP message ``sequence``; the
+support patch and the outcome share the outcome's stamp as log time. The outcome carries the attempt's stage times (``stage_times``) but for
 the record stage itself, which ends after the outcome is written: it follows as an MCAP
 metadata record ``scoop_attempt_times`` (``attempt``, ``record`` in s; outside the checksum,
 it is timing, not data), and ``read_record`` puts it into the outcome. Records written before
@@ -22,14 +28,18 @@ record ``scoop_mission``. Messages are CDR-encoded with the message definitions 
 the file (any MCAP/rosbag2 reader decodes them); encoding uses mcap-ros2-support's
 serializer, which produces the bytes rclpy's serializer does (checked by the tests).
 
-Integrity: after an attempt's two messages comes an MCAP metadata record ``scoop_attempt``
-(``attempt``, ``sha256`` of the mission id, the attempt number and both messages' bytes),
-written and fsync'd with them. ``read_record(path, mission_id)`` checks the record's mission
+Integrity: after an attempt's messages comes an MCAP metadata record ``scoop_attempt``
+(``attempt``, ``sha256`` of the mission id, the attempt number, both messages' bytes and each
+view's topic and bytes, in file order; an attempt without views has the digest records had
+before views existed), written and fsync'd with them. ``read_record(path, mission_id)`` checks the record's mission
 id (header and every outcome) and every attempt's checksum, in order: a foreign record, a
 damaged or unchecksummed attempt, or a finished file that cannot be read to its end is a
 ``RecordError`` naming the attempt, and nothing after it is trusted. The one thing tolerated
 is what a crash leaves: a file cut inside its last attempt's bytes (that attempt was never
 published, since the mission publishes only after the fsync) is read up to the attempt before.
+A mission that ends writes an MCAP metadata record ``scoop_mission_result`` (``code``,
+``message``, ``attempts``, ``best_volume``, ``sha256`` of the rest) before the footer; a resume
+drops it (the mission goes on) and its end writes a new one.
 
 The file is written without chunks, so every flushed message is on disk. ``close()`` (a
 mission's end, or the node's clean stop) finishes it with summary and footer, and any MCAP
@@ -43,12 +53,14 @@ atomically replaces the old one, then appends. Imports no rclpy.
 from __future__ import annotations
 
 import array
+import functools
 import hashlib
 import math
 import os
 import re
 import struct
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,6 +82,7 @@ SUPPORT_TOPIC = "/scoop/support_patches"
 METADATA_NAME = "scoop_mission"
 ATTEMPT_METADATA = "scoop_attempt"  # per attempt: {"attempt": n, "sha256": hex}
 TIMES_METADATA = "scoop_attempt_times"  # per attempt, after it is recorded: {"attempt": n, "record": s}
+RESULT_METADATA = "scoop_mission_result"  # at the mission's end: code, message, attempts, best_volume, sha256
 STAGE_FIELDS = tuple(StageTimes.get_fields_and_field_types())
 _MISSION_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 
@@ -138,6 +151,12 @@ def message_definition(msg_class: type) -> tuple[str, str]:
     return schema_name, "\n".join(text)
 
 
+@functools.cache
+def cached_definition(msg_class: type) -> tuple[str, str]:
+    """:func:`message_definition` of ``msg_class``, read once per process."""
+    return message_definition(msg_class)
+
+
 class _Codec:
     """CDR encoder/decoder of one message class, from a definition text (default: the installed one).
 
@@ -147,17 +166,37 @@ class _Codec:
 
     def __init__(self, msg_class: type, schema: tuple[str, str] | None = None) -> None:
         self.msg_class = msg_class
-        self.schema_name, self.schema_text = schema or message_definition(msg_class)
+        self.schema_name, self.schema_text = schema or cached_definition(msg_class)
         self._encode = serialize_dynamic(self.schema_name, self.schema_text)[self.schema_name]
         self._decode = generate_dynamic(self.schema_name, self.schema_text)[self.schema_name]
 
     def encode(self, msg: Any) -> bytes:
-        return self._encode(msg)
+        return self._encode(_SerializerView(msg))
 
     def decode(self, data: bytes, missing: list[str] | None = None) -> Any:
         """The rosidl message of ``data``; top-level fields absent from the definition are
         appended to ``missing``."""
         return _to_rosidl(self._decode(data), self.msg_class, missing)
+
+
+class _SerializerView:
+    """A rosidl message as mcap-ros2-support's serializer reads it: fixed-size array fields, which
+    rosidl holds as numpy arrays, as lists (the serializer takes lists, tuples, bytes, arrays)."""
+
+    __slots__ = ("_msg",)
+
+    def __init__(self, msg: Any) -> None:
+        self._msg = msg
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._msg, name)
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+        if hasattr(value, "get_fields_and_field_types"):
+            return _SerializerView(value)
+        if isinstance(value, list) and value and hasattr(value[0], "get_fields_and_field_types"):
+            return [_SerializerView(v) for v in value]
+        return value
 
 
 def _to_rosidl(decoded: Any, msg_class: type, missing: list[str] | None = None) -> Any:
@@ -258,6 +297,59 @@ def patch_from_message(msg: Float32MultiArray) -> np.ndarray:
     return data.reshape(shape).copy()
 
 
+# -- views: what an operator's tools draw of an attempt --------------------------------------------
+@dataclass(frozen=True)
+class ViewMessage:
+    """One message of an attempt's views, to be recorded with the attempt.
+
+    Attributes:
+        topic: its channel's topic (the graph's name of the topic it is published or received on).
+        msg_class: its rosidl message class (the channel's ros2msg schema).
+        data: the message's CDR bytes (with the encapsulation header, as rclpy serialises it).
+        log_time_ns: when the mission node had it, ns since the epoch (wall clock).
+        publish_time_ns: ns; 0 = the log time.
+    """
+
+    topic: str
+    msg_class: type
+    data: bytes
+    log_time_ns: int
+    publish_time_ns: int = 0
+
+
+def encode_view(topic: str, msg: Any, log_time_ns: int | None = None) -> ViewMessage:
+    """A rosidl message as a :class:`ViewMessage` (CDR-encoded now; log time default: now)."""
+    now = time.time_ns() if log_time_ns is None else int(log_time_ns)
+    return ViewMessage(topic, type(msg), codec(type(msg)).encode(msg), now)
+
+
+@functools.cache
+def _dynamic_decoder(schema_name: str, schema_text: str) -> Any:
+    return generate_dynamic(schema_name, schema_text)[schema_name]
+
+
+@dataclass(frozen=True)
+class RecordedView:
+    """A view message as a record stores it (see :class:`ViewMessage`).
+
+    Attributes:
+        topic, schema_name (``pkg/msg/Name``), schema_text (its ros2msg definition), log_time_ns,
+        publish_time_ns, data (CDR bytes).
+    """
+
+    topic: str
+    schema_name: str
+    schema_text: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+    def decode(self) -> Any:
+        """The message, decoded with the definition stored in the file (an object with the
+        message's fields as attributes, as mcap-ros2-support decodes it; no rosidl class needed)."""
+        return _dynamic_decoder(self.schema_name, self.schema_text)(self.data)
+
+
 # -- reading ----------------------------------------------------------------------------------------
 @dataclass
 class RecordedMission:
@@ -268,18 +360,34 @@ class RecordedMission:
         patches: attempt -> (C, H, W) float32 support patch of that attempt.
         metadata: the ``scoop_mission`` metadata (strings).
         truncated: the file ended inside a record (a crash while writing).
+        views: attempt -> its view messages in file order (verified with the attempt; empty for
+            records written before views existed or with every ``record.*`` switched off).
+        result: the ``scoop_mission_result`` metadata (code, message, attempts, best_volume;
+            strings), empty while the mission runs, after a crash, or in older records.
     """
 
     outcomes: list[ScoopOutcome] = field(default_factory=list)
     patches: dict[int, np.ndarray] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
     truncated: bool = False
+    views: dict[int, list[RecordedView]] = field(default_factory=dict)
+    result: dict[str, str] = field(default_factory=dict)
 
 
-def attempt_checksum(mission_id: str, attempt: int, patch_data: bytes, outcome_data: bytes) -> str:
-    """sha256 (hex) of one attempt: mission id, attempt number, patch and outcome message bytes."""
+def attempt_checksum(
+    mission_id: str,
+    attempt: int,
+    patch_data: bytes,
+    outcome_data: bytes,
+    views: Sequence[tuple[str, bytes]] = (),
+) -> str:
+    """sha256 (hex) of one attempt: mission id, attempt number, patch and outcome message bytes,
+    then each view's (topic, bytes) in order (no views: the digest of records before views)."""
     h = hashlib.sha256()
-    for part in (mission_id.encode(), str(int(attempt)).encode(), patch_data, outcome_data):
+    parts = [mission_id.encode(), str(int(attempt)).encode(), patch_data, outcome_data]
+    for topic, data in views:
+        parts += [topic.encode(), bytes(data)]
+    for part in parts:
         h.update(len(part).to_bytes(8, "little"))
         h.update(part)
     return h.hexdigest()
@@ -324,6 +432,8 @@ class _Attempt:
 
     messages: dict[str, Message] = field(default_factory=dict)
     schemas: dict[str, tuple[str, str]] = field(default_factory=dict)  # topic -> (name, ros2msg text)
+    # the views, in file order: (topic, message, (schema name, ros2msg text))
+    views: list[tuple[str, Message, tuple[str, str]]] = field(default_factory=list)
     checksum: str = ""
     times: dict[str, str] = field(default_factory=dict)  # TIMES_METADATA (stage -> s, as text)
     size: int = 0  # bytes of its records in the file
@@ -336,6 +446,23 @@ class _RawRecord:
     truncated: bool
     unread_bytes: int  # bytes after the last record read (0 when the file was read to its end)
     finished: bool  # the file ends with MCAP's magic (closed by the writer)
+    result: dict[str, str] = field(default_factory=dict)  # RESULT_METADATA
+    cut_record: int = 0  # bytes the record cut by the end of the file declares (0: none, or implausible)
+
+
+# a record longer than this is no record the writer makes: its length field is damaged, not cut
+_MAX_RECORD_BYTES = 1 << 31
+
+
+def _cut_record_length(stream: Any, position: int, size: int) -> int:
+    """Bytes of the record starting at ``position`` if its declared length runs past the end of
+    the file (what a crash inside a write leaves), else 0."""
+    stream.seek(position)
+    head = stream.read(9)  # opcode, uint64 length
+    if len(head) < 9:
+        return 9
+    length = int.from_bytes(head[1:], "little")
+    return 9 + length if length < _MAX_RECORD_BYTES and position + 9 + length > size else 0
 
 
 def _raw_records(path: Path) -> _RawRecord:
@@ -344,7 +471,9 @@ def _raw_records(path: Path) -> _RawRecord:
     channels: dict[int, tuple[str, int]] = {}  # id -> (topic, schema id)
     attempts: dict[int, _Attempt] = {}
     metadata: dict[str, str] = {}
+    result: dict[str, str] = {}
     truncated = False
+    cut = 0
     size = path.stat().st_size
     position = 0
     with open(path, "rb") as stream:
@@ -360,9 +489,12 @@ def _raw_records(path: Path) -> _RawRecord:
                 elif isinstance(record, Message) and record.channel_id in channels:
                     a = attempts.setdefault(int(record.sequence), _Attempt())
                     topic, schema_id = channels[record.channel_id]
-                    a.messages[topic] = record
-                    if schema_id in schemas:
-                        a.schemas[topic] = schemas[schema_id]
+                    if topic in (OUTCOME_TOPIC, SUPPORT_TOPIC):
+                        a.messages[topic] = record
+                        if schema_id in schemas:
+                            a.schemas[topic] = schemas[schema_id]
+                    else:
+                        a.views.append((topic, record, schemas.get(schema_id, ("", ""))))
                     a.size += length
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata.update(record.metadata)
@@ -380,6 +512,8 @@ def _raw_records(path: Path) -> _RawRecord:
                         continue
                     a.times = {k: v for k, v in record.metadata.items() if k != "attempt"}
                     a.size += length
+                elif isinstance(record, Metadata) and record.name == RESULT_METADATA:
+                    result = dict(record.metadata)
         except (McapError, EOFError, ValueError, IndexError, OSError, struct.error) as exc:
             if not attempts and not metadata and size > 8:
                 # Nothing readable at all: not a mission record.
@@ -388,7 +522,10 @@ def _raw_records(path: Path) -> _RawRecord:
                     f"{type(exc).__name__}{f' {exc}' if str(exc) else ''}"
                 ) from exc
             truncated = True
-    return _RawRecord(attempts, metadata, truncated, size - position if truncated else 0, finished)
+            cut = _cut_record_length(stream, position, size)
+    return _RawRecord(
+        attempts, metadata, truncated, size - position if truncated else 0, finished, result, cut
+    )
 
 
 def _verified(raw: _RawRecord, path: Path, mission_id: str | None) -> list[tuple[int, _Attempt]]:
@@ -426,7 +563,8 @@ def _verified(raw: _RawRecord, path: Path, mission_id: str | None) -> list[tuple
                 f"the record is damaged from attempt {n} on"
             )
         id_for_sum = expected_id if expected_id is not None else ""
-        if a.checksum != attempt_checksum(id_for_sum, n, patch.data if patch else b"", outcome.data):
+        views = [(topic, rec.data) for topic, rec, _schema in a.views]
+        if a.checksum != attempt_checksum(id_for_sum, n, patch.data if patch else b"", outcome.data, views):
             raise RecordError(
                 f"{path}: attempt {n} does not match its checksum"
                 f"{'' if expected_id is None else f' for mission {expected_id!r}'}: the record is damaged "
@@ -435,9 +573,11 @@ def _verified(raw: _RawRecord, path: Path, mission_id: str | None) -> list[tuple
         good.append((n, a))
         largest = max(largest, a.size)
     # A crash cuts inside the attempt being written; more unread bytes than two attempts' worth
-    # (or any unread bytes in a finished file) mean a damaged record header, not a crash.
+    # (or than the cut record declares: one large view of a first attempt) or any unread bytes
+    # in a finished file mean a damaged record header, not a crash.
     after = good[-1][0] if good else 0
-    if raw.truncated and (raw.finished or raw.unread_bytes > 2 * max(largest, 64 * 1024)):
+    allowed = 2 * max(largest, 64 * 1024, raw.cut_record)
+    if raw.truncated and (raw.finished or raw.unread_bytes > allowed):
         raise RecordError(
             f"{path}: the record cannot be read past attempt {after} ({raw.unread_bytes} bytes unread"
             f"{' in a finished file' if raw.finished else ''}): damaged from attempt {after + 1} on"
@@ -487,6 +627,12 @@ def read_record(path: str | os.PathLike, mission_id: str | None = None) -> Recor
     raw = _raw_records(path)
     header = {k: v for k, v in raw.metadata.items() if k != "sha256"}
     out = RecordedMission(metadata=header, truncated=raw.truncated)
+    if raw.result:
+        if raw.result.get("sha256") != header_checksum(raw.result):
+            raise RecordError(
+                f"{path}: the mission result does not match its checksum: the record is damaged"
+            )
+        out.result = {k: v for k, v in raw.result.items() if k != "sha256"}
     for n, a in _verified(raw, path, mission_id):
         try:
             outcome = _decode_outcome(a)
@@ -504,12 +650,17 @@ def read_record(path: str | os.PathLike, mission_id: str | None = None) -> Recor
                 f"{outcome.attempt}: a foreign or damaged record"
             )
         out.outcomes.append(outcome)
+        if a.views:
+            out.views[n] = [
+                RecordedView(topic, schema[0], schema[1], int(rec.log_time), int(rec.publish_time), rec.data)
+                for topic, rec, schema in a.views
+            ]
     return out
 
 
 # -- writing ----------------------------------------------------------------------------------------
 class MissionRecordWriter:
-    """Appends a mission's outcomes (and support patches) to its MCAP record, durably.
+    """Appends a mission's outcomes (with support patches and views) to its MCAP record, durably.
 
     Opening an existing record keeps all its complete messages (the file is rewritten once,
     atomically) so a resumed mission appends to the same file.
@@ -535,6 +686,7 @@ class MissionRecordWriter:
             )
             self._writer.start(profile="ros2", library="scoop_planner.mission_record")
             self._channels: dict[tuple[str, str], int] = {}  # (topic, definition text) -> channel id
+            self._schemas: dict[tuple[str, str], int] = {}  # (schema name, definition text) -> schema id
             self._classes = {SUPPORT_TOPIC: Float32MultiArray, OUTCOME_TOPIC: ScoopOutcome}
             for topic in self._classes:
                 self._channel(topic)
@@ -542,6 +694,10 @@ class MissionRecordWriter:
                 header = {k: str(v) for k, v in meta.items() if k != "sha256"}
                 self._writer.add_metadata(METADATA_NAME, {**header, "sha256": header_checksum(header)})
             for n, attempt in previous:  # verified attempts only, each with its checksum
+                for topic, rec, schema in attempt.views:  # first, as they were written
+                    self._writer.add_message(
+                        self._channel(topic, schema), rec.log_time, rec.data, rec.publish_time, rec.sequence
+                    )
                 for topic in (SUPPORT_TOPIC, OUTCOME_TOPIC):
                     rec = attempt.messages.get(topic)
                     if rec is not None:  # under the definition it was written with (its bytes, its checksum)
@@ -570,7 +726,9 @@ class MissionRecordWriter:
         c = codec(self._classes[topic]) if schema is None else None
         name, text = (c.schema_name, c.schema_text) if c is not None else schema
         if (topic, text) not in self._channels:
-            schema_id = self._writer.register_schema(name, "ros2msg", text.encode())
+            if (name, text) not in self._schemas:  # one schema record per definition, shared by topics
+                self._schemas[(name, text)] = self._writer.register_schema(name, "ros2msg", text.encode())
+            schema_id = self._schemas[(name, text)]
             self._channels[(topic, text)] = self._writer.register_channel(topic, "cdr", schema_id)
         return self._channels[(topic, text)]
 
@@ -589,8 +747,11 @@ class MissionRecordWriter:
         self._file.flush()
         os.fsync(self._file.fileno())
 
-    def append(self, outcome: ScoopOutcome, patch: np.ndarray | None = None) -> None:
-        """Write one attempt (its support patch first, if any, then the outcome) and fsync."""
+    def append(
+        self, outcome: ScoopOutcome, patch: np.ndarray | None = None, views: Sequence[ViewMessage] = ()
+    ) -> None:
+        """Write one attempt (its views, then its support patch, if any, then the outcome and the
+        attempt's checksum) and fsync."""
         if self._closed:
             raise RecordError(f"the record {self.path} is closed")
         stamp = int(outcome.header.stamp.sec) * 1_000_000_000 + int(outcome.header.stamp.nanosec)
@@ -601,24 +762,36 @@ class MissionRecordWriter:
                 f"outcome of mission {outcome.mission_id!r} cannot go into the record of {self.mission_id!r}"
             )
         try:
+            for v in views:
+                definition = cached_definition(v.msg_class)
+                self._writer.add_message(
+                    self._channel(v.topic, definition), int(v.log_time_ns), bytes(v.data),
+                    int(v.publish_time_ns or v.log_time_ns), seq,
+                )  # fmt: skip
             patch_data = b""
             if patch is not None:
                 patch_data = codec(Float32MultiArray).encode(patch_to_message(patch))
                 self._writer.add_message(self._channel(SUPPORT_TOPIC), stamp, patch_data, stamp, seq)
             data = codec(ScoopOutcome).encode(outcome)
             self._writer.add_message(self._channel(OUTCOME_TOPIC), stamp, data, stamp, seq)
-            checksum = attempt_checksum(self.mission_id, seq, patch_data, data)
+            checksum = attempt_checksum(
+                self.mission_id, seq, patch_data, data, [(v.topic, bytes(v.data)) for v in views]
+            )
             self._writer.add_metadata(ATTEMPT_METADATA, {"attempt": str(seq), "sha256": checksum})
             self._sync()
         except OSError as exc:
             raise RecordError(f"cannot append to the mission record {self.path}: {exc}") from exc
 
-    def close(self) -> None:
-        """Finish the file (summary and footer); appending afterwards is an error."""
+    def close(self, result: dict[str, str] | None = None) -> None:
+        """Finish the file (``result``, if given, as RESULT_METADATA with its checksum, then
+        summary and footer); appending afterwards is an error."""
         if self._closed:
             return
         self._closed = True
         try:
+            if result:
+                entries = {k: str(v) for k, v in result.items() if k != "sha256"}
+                self._writer.add_metadata(RESULT_METADATA, {**entries, "sha256": header_checksum(entries)})
             self._writer.finish()
             self._sync()
         finally:

@@ -35,9 +35,21 @@ B = 1e-4
 
 
 class FakeGraph:
-    """Services and the arm action on the test's node; volumes come from a script."""
+    """Services and the arm action on the test's node; volumes come from a script. While it
+    executes a scoop it publishes the arm's tool pose, wrench and joint states (ARM_STATES each)."""
+
+    ARM_STATES = 5
 
     def __init__(self, node, volumes, exec_delay=0.0):
+        from geometry_msgs.msg import PoseStamped, WrenchStamped
+        from sensor_msgs.msg import JointState
+
+        self.arm_pubs = [
+            node.create_publisher(PoseStamped, "/cartesian_compliance_controller/current_pose", 100),
+            node.create_publisher(WrenchStamped, "/force_torque_sensor_broadcaster/wrench", 100),
+            node.create_publisher(JointState, "/joint_states", 100),
+        ]
+        self.arm_messages = (PoseStamped, WrenchStamped, JointState)
         self.volumes = list(volumes)
         self.exec_delay = exec_delay
         self.support_sizes: list[int] = []
@@ -111,6 +123,15 @@ class FakeGraph:
         return res
 
     def execute(self, goal_handle):
+        for k in range(self.ARM_STATES):  # the arm's state during the scoop
+            pose, wrench, joints = (cls() for cls in self.arm_messages)
+            pose.header.frame_id, pose.pose.position.z = "base_link", 0.2 - 0.01 * k
+            wrench.header.frame_id, wrench.wrench.force.z = "tool0_controller", -5.0 * k
+            joints.name, joints.position = [f"joint_{i}" for i in range(6)], [0.1 * k] * 6
+            for pub, msg in zip(self.arm_pubs, (pose, wrench, joints), strict=True):
+                pub.publish(msg)
+            time.sleep(0.02)
+        time.sleep(0.2)  # delivered before the scoop ends
         end = time.monotonic() + self.exec_delay
         while time.monotonic() < end:
             if goal_handle.is_cancel_requested:
@@ -225,6 +246,7 @@ def test_mission_result_topic_and_record_agree_and_bad_goals_are_answered(graph,
     assert [o.volume for o in got] == [o.volume for o in rec.outcomes] == [o.volume for o in res.outcomes]
     assert sorted(rec.patches) == [1, 2, 3] and rec.patches[1].shape == (4, 2, 2)
     assert {fb.stage for fb in feedback} >= {"observing", "scoring", "planning", "executing", "measuring"}
+    check_record_views(res.record_path, attempts=3)
     # The record copied under another mission id is foreign; a damaged one names its attempt.
     records = tmp_path / "records"
     (records / "m-copy.mcap").write_bytes((records / "m-ok.mcap").read_bytes())
@@ -247,6 +269,62 @@ def test_mission_result_topic_and_record_agree_and_bad_goals_are_answered(graph,
     assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED and res.attempts == 2
     assert fake.support_sizes == [0, 0]
     assert g.alive("scoop_mission")
+
+
+def check_record_views(path, attempts):
+    """The record opened by the standard MCAP readers: every attempt's views are there, decoded."""
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = summary.statistics.channel_message_counts
+    by_topic = {
+        c.topic: (summary.schemas[c.schema_id].name, counts.get(c.id, 0)) for c in summary.channels.values()
+    }
+    per_attempt = {
+        "/scoop_mission/observation/rgb/compressed": "sensor_msgs/msg/CompressedImage",
+        "/scoop_mission/observation/depth": "sensor_msgs/msg/Image",
+        "/scoop_mission/observation/camera_info": "sensor_msgs/msg/CameraInfo",
+        "/scoop_mission/observation/camera_pose": "geometry_msgs/msg/PoseStamped",
+        "/scoop_mission/posterior/ucb": "sensor_msgs/msg/Image",
+        "/scoop_mission/posterior/mean/raw": "sensor_msgs/msg/Image",
+        "/scoop_mission/decision_markers": "visualization_msgs/msg/MarkerArray",
+        "/scoop_mission/planned_trajectory": "trajectory_msgs/msg/JointTrajectory",
+        "/scoop_mission/planned_path": "nav_msgs/msg/Path",
+        "/scoop/outcomes": "scoop_msgs/msg/ScoopOutcome",
+    }
+    for topic, schema in per_attempt.items():
+        assert by_topic.get(topic) == (schema, attempts), (topic, by_topic.get(topic))
+    streams = {
+        "/cartesian_compliance_controller/current_pose": "geometry_msgs/msg/PoseStamped",
+        "/force_torque_sensor_broadcaster/wrench": "geometry_msgs/msg/WrenchStamped",
+        "/joint_states": "sensor_msgs/msg/JointState",
+    }
+    for topic, schema in streams.items():  # only what arrived while a scoop executed
+        assert by_topic.get(topic) == (schema, attempts * FakeGraph.ARM_STATES), (topic, by_topic.get(topic))
+    with open(path, "rb") as f:
+        decoded = {}
+        for m in read_ros2_messages(f):
+            decoded.setdefault(m.channel.topic, []).append(m)
+    rgb = decoded["/scoop_mission/observation/rgb/compressed"][0].ros_msg
+    assert rgb.format == "png" and bytes(rgb.data[:4]) == b"\x89PNG"
+    assert decoded["/scoop_mission/observation/depth"][0].ros_msg.encoding == "32FC1"
+    assert decoded["/scoop_mission/posterior/ucb/raw"][0].ros_msg.header.frame_id == "tray"
+    wrench = [m.ros_msg.wrench.force.z for m in decoded["/force_torque_sensor_broadcaster/wrench"]]
+    assert wrench[: FakeGraph.ARM_STATES] == [-5.0 * k for k in range(FakeGraph.ARM_STATES)]
+    poses = decoded["/cartesian_compliance_controller/current_pose"]
+    assert poses[0].ros_msg.header.frame_id == "base_link"
+    jt = decoded["/scoop_mission/planned_trajectory"][0].ros_msg
+    assert [list(p.positions) for p in jt.points] == [
+        [0.1 * i for i in range(6)],
+        [0.1 * i for i in range(6, 12)],
+    ]
+    # each attempt's views are logged before its outcome, which follows its scoop
+    outcomes = decoded["/scoop/outcomes"]
+    assert [m.ros_msg.attempt for m in outcomes] == list(range(1, attempts + 1))
+    assert all(p.log_time_ns <= outcomes[p.sequence_count - 1].log_time_ns for p in poses)
+    assert read_record(path).result["code"] == "SUCCESS"
 
 
 def test_cancel_stops_the_mission(graph, ros_node, tmp_path):

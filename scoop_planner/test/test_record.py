@@ -277,3 +277,106 @@ def test_an_older_definition_is_accepted_but_a_changed_field_is_not():
     assert "differs" in older_definition_problem(
         installed.replace("uint32 nanosec", "int64 nanosec"), installed
     )
+
+
+# -- views ------------------------------------------------------------------------------------------
+def views(n, big=0):
+    """An attempt's views: a depth image (``big`` extra rows of 640 float32), a pose, a wrench."""
+    from geometry_msgs.msg import PoseStamped, WrenchStamped
+    from sensor_msgs.msg import Image
+
+    from scoop_planner.mission_record import encode_view
+
+    depth = np.full((2 + big, 640), 0.5 + n, np.float32)
+    image = Image(height=depth.shape[0], width=640, encoding="32FC1", step=4 * 640, data=depth.tobytes())
+    pose = PoseStamped()
+    pose.header.frame_id, pose.pose.position.x = "base_link", 0.1 * n
+    wrench = WrenchStamped()
+    wrench.wrench.force.z = -10.0 * n
+    t = 5_000_000_000 + n * 1_000_000
+    return [
+        encode_view("/scoop_mission/observation/depth", image, t),
+        encode_view("/cartesian_compliance_controller/current_pose", pose, t + 1),
+        encode_view("/force_torque_sensor_broadcaster/wrench", wrench, t + 2),
+    ]
+
+
+def test_views_round_trip_in_order_and_standard_readers_decode_them(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
+
+    path = record_path(tmp_path, "v1")
+    with MissionRecordWriter(path, {"mission_id": "v1"}) as w:
+        w.append(outcome(1, 1e-5, "v1"), patch(1), views(1))
+        w.append(outcome(2, 2e-5, "v1"), None, views(2))
+    rec = read_record(path, "v1")
+    assert sorted(rec.views) == [1, 2]
+    got = rec.views[2]
+    assert [v.topic for v in got] == [v.topic for v in views(2)]
+    assert [v.log_time_ns for v in got] == [v.log_time_ns for v in views(2)]
+    assert got[2].schema_name == "geometry_msgs/msg/WrenchStamped" and got[2].decode().wrench.force.z == -20.0
+    depth = got[0].decode()
+    assert np.frombuffer(bytes(depth.data), np.float32)[0] == 2.5
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    assert schemas["/force_torque_sensor_broadcaster/wrench"].encoding == "ros2msg"
+    assert "MSG: geometry_msgs/msg/Wrench" in schemas["/force_torque_sensor_broadcaster/wrench"].data.decode()
+    with open(path, "rb") as f:
+        decoded = [(m.channel.topic, m.ros_msg) for m in read_ros2_messages(f)]
+    poses = [msg.pose.position.x for topic, msg in decoded if topic.endswith("current_pose")]
+    assert poses == [pytest.approx(0.1), pytest.approx(0.2)]
+    assert [msg.volume for topic, msg in decoded if topic == OUTCOME_TOPIC] == [1e-5, 2e-5]
+
+
+def test_a_changed_view_byte_names_its_attempt_and_a_resume_copies_the_views(tmp_path):
+    path = record_path(tmp_path, "v2")
+    w = MissionRecordWriter(path, {"mission_id": "v2"})
+    for n in (1, 2, 3):
+        w.append(outcome(n, n * 1e-5, "v2"), patch(n), views(n))
+    # never closed (a crash); the resume copies every view with its attempt
+    with MissionRecordWriter(path, {"mission_id": "v2"}) as w2:
+        w2.append(outcome(4, 4e-5, "v2"), patch(4), views(4))
+    rec = read_record(path, "v2")
+    assert sorted(rec.views) == [1, 2, 3, 4]
+    assert [v.data for v in rec.views[2]] == [v.data for v in views(2)]
+    data = bytearray(path.read_bytes())
+    at = data.index(np.float64(-20.0).tobytes())  # attempt 2's wrench force z
+    data[at : at + 8] = np.float64(-21.0).tobytes()
+    path.write_bytes(bytes(data))
+    with pytest.raises(RecordError, match="attempt 2 does not match its checksum"):
+        read_record(path, "v2")
+
+
+def test_a_crash_inside_a_first_attempts_large_view_is_a_cut_not_damage(tmp_path):
+    path = record_path(tmp_path, "v3")
+    w = MissionRecordWriter(path, {"mission_id": "v3"})
+    w.append(outcome(1, 1e-5, "v3"), patch(1), views(1, big=480))  # a 1.2 MB depth image
+    data = path.read_bytes()
+    start = data.index(np.float32(1.5).tobytes() * 64)  # inside the image's pixels
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: start + 600_000])  # the crash: 600 kB of the 1.2 MB image written
+    rec = read_record(cut, "v3")
+    assert rec.outcomes == [] and rec.truncated
+    with MissionRecordWriter(cut, {"mission_id": "v3"}) as w2:  # a resume starts from nothing
+        w2.append(outcome(1, 3e-5, "v3"), patch(1), views(1))
+    assert [o.volume for o in read_record(cut, "v3").outcomes] == [3e-5]
+
+
+def test_the_mission_result_is_read_back_and_a_resume_drops_it(tmp_path):
+    path = record_path(tmp_path, "v4")
+    w = MissionRecordWriter(path, {"mission_id": "v4"})
+    w.append(outcome(1, 1e-5, "v4"), patch(1))
+    w.close({"code": "BUDGET_EXHAUSTED", "message": "1 attempts", "attempts": "1"})
+    assert read_record(path, "v4").result == {
+        "code": "BUDGET_EXHAUSTED",
+        "message": "1 attempts",
+        "attempts": "1",
+    }
+    data = path.read_bytes()
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(data.replace(b"BUDGET_EXHAUSTED", b"SUCCESS_________"))
+    with pytest.raises(RecordError, match="mission result does not match its checksum"):
+        read_record(bad)
+    MissionRecordWriter(path, {"mission_id": "v4"}).close()  # resumed, then stopped without a result
+    assert read_record(path, "v4").result == {}
