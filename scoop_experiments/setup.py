@@ -23,6 +23,7 @@ setup(
             "scoop_decision_bench = scoop_experiments.decision_bench:main",
             "scoop_mission = scoop_experiments.mission_cli:main",
             "scoop_ray_bench = scoop_experiments.ray_bench:main",
+            "scoop_replay = scoop_experiments.replay:main",
             "scoop_sweep = scoop_experiments.sweep:main",
         ],
     },

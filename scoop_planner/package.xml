@@ -24,6 +24,7 @@
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-ruckig</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 
