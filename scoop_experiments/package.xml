@@ -26,6 +26,9 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <test_depend>geometry_msgs</test_depend>
+  <test_depend>python3-mcap</test_depend>
+  <test_depend>python3-mcap-ros2</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-safetensors</test_depend>
 

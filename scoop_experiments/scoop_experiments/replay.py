@@ -27,6 +27,7 @@ import ast
 import json
 import math
 import sys
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -208,7 +209,7 @@ def draw_strip(rec: RecordedMission, views: dict[int, AttemptViews], path: Path,
     extent = _grid_extent(rec)
     rows = max(1, len(rec.outcomes))
     fig, axes = plt.subplots(
-        rows, 4, figsize=(16, 3.0 * rows), squeeze=False, gridspec_kw={"width_ratios": [1.3, 1.1, 0.9, 1.0]}
+        rows, 4, figsize=(17, 3.2 * rows), squeeze=False, gridspec_kw={"width_ratios": [1.5, 1.2, 1.0, 1.0]}
     )
     for row, o in zip(axes, rec.outcomes, strict=False):
         v = views.get(int(o.attempt), AttemptViews())
@@ -256,7 +257,7 @@ def draw_strip(rec: RecordedMission, views: dict[int, AttemptViews], path: Path,
             f"B = {threshold * 1e6:.1f} cm^3",
         ]
         if o.error_code:
-            text.append(f"code {o.error_code}: {o.error_msg[:60]}")
+            text += textwrap.wrap(f"code {o.error_code}: {o.error_msg}", 44, max_lines=4)
         ax_text.text(
             0.0, 0.95, "\n".join(text), va="top", fontsize=8, family="monospace", transform=ax_text.transAxes
         )
