@@ -125,9 +125,23 @@ def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_
     exits = re.findall(r"\[launch\] (\S+) \(pid \d+\) exited with (.+)", log_text)
     print("[test] node exits:", exits)
     assert all(how == "code 0" for _name, how in exits[1:]), exits  # [0]: the kill -9'd mission node
-    attempts = [o.attempt for o in read_record(out / "records" / "cli-crash.mcap", "cli-crash").outcomes]
+    rec = read_record(out / "records" / "cli-crash.mcap", "cli-crash")
+    attempts = [o.attempt for o in rec.outcomes]
     assert attempts == list(range(1, len(attempts) + 1)) and len(attempts) >= 2, attempts
     assert cli.count(r"^attempt  1:") == 1  # printed once although both nodes reported the mission
+    # The record replays: attempt 1's views, written by the killed node, survived the resume.
+    assert sorted(rec.views) == attempts and rec.result["code"] == "CANCELED", (sorted(rec.views), rec.result)
+    topics = {v.topic for v in rec.views[1]}
+    assert {"/scoop_mission/observation/rgb/compressed", "/force_torque_sensor_broadcaster/wrench"} <= topics
+    replay = subprocess.run(
+        ["scoop_replay", str(out / "records" / "cli-crash.mcap"), "--out", str(tmp_path / "replay")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    print(replay.stdout, replay.stderr)
+    assert replay.returncode == 0, replay.stderr
+    assert "[replay] mission cli-crash:" in replay.stdout and "[replay] result: CANCELED" in replay.stdout
+    for name in ("attempts.png", "strip.png"):
+        assert (tmp_path / "replay" / name).stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("victim", ["scoop_arm_driver", "scoop_scorer", "scoop_sim"])
