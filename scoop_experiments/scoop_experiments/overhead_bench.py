@@ -1,0 +1,190 @@
+"""An attempt's overhead outside arm motion in the sim graph, and the whole-grid ScoreActions round
+trip, each with float32 patches (the former transport) against packed ones (issue 15, item 5).
+
+1. **Round trip**: one ``scoring_node`` (the committed default model) in its own ROS domain;
+   ``--rounds`` sequential full-grid requests (1,440 distinct 4x32x32 extracted-style patches,
+   11,520 candidates, a 5-scoop support set, no feature cache: a new observation each time, as
+   in a mission), once with float32 ``patches`` and once packed (``patch_rgb`` + ``patch_depth``).
+   Prints the median and range of each, their ratio, and the 0.25 s target.
+2. **Mission**: ``scoop_mission`` on the sim graph with an unreachable B (1 m^3), so every one of
+   ``--attempts`` attempts runs; per-stage medians from the mission's record, and the median
+   overhead outside arm motion (every stage but ``move`` and ``execute``) against the 1.0 s
+   target. ``--baseline`` runs the same mission first with ``patches.packed: false`` (float32
+   both ways) for the before / after.
+
+    python -m scoop_experiments.overhead_bench [--rounds 8] [--attempts 10] [--baseline] [--skip-mission]
+
+Figures depend on the machine's load: run it on a quiet machine, both variants in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from scoop_bringup.launch_cli import resolve_graph
+from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_experiments.bench_graph import one_node_graph
+from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH
+from scoop_model.cli_args import int_in
+from scoop_model.conversions import request_to_msg
+from scoop_model.scoring import ScoreRequest
+from scoop_msgs.srv import ScoreActions
+from scoop_planner.mission import MOTION_STAGES, STAGES, overhead
+from scoop_planner.mission_record import read_record
+
+ROUND_TRIP_TARGET_S = 0.25
+OVERHEAD_TARGET_S = 1.0
+
+
+def extracted_style_request(seed: int) -> ScoreRequest:
+    """A mission-sized request whose patches look extracted: colour on the 1/255 levels."""
+    rng = np.random.default_rng(seed)
+    colour = rng.integers(0, 256, (N_PATCHES, 3, 32, 32), dtype=np.uint8) * np.float32(1.0 / 255.0)
+    depth = rng.normal(0.0, 0.01, (N_PATCHES, 1, 32, 32)).astype(np.float32)
+    patches = np.concatenate([colour, depth], axis=1)
+    n = N_PATCHES * PER_PATCH
+    return ScoreRequest(
+        np.repeat(np.arange(N_PATCHES), PER_PATCH),
+        np.tile(np.repeat([0.03, 0.05, 0.065, 0.08], 2), N_PATCHES),
+        np.tile([0, 1], n // 2),
+        patches,
+        support_patches=patches[:5],
+        support_depth=np.full(5, 0.05),
+        support_stiffness=np.zeros(5, dtype=np.uint8),
+        support_volume=np.linspace(1e-5, 5e-5, 5),
+    )
+
+
+def _spread(values: list[float]) -> str:
+    return f"median {statistics.median(values):.3f} s (min {min(values):.3f}, max {max(values):.3f})"
+
+
+def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
+    """Seconds from sending to the answer of each full-grid request, per transport."""
+    spec = {
+        "package": "scoop_model",
+        "executable": "scoring_node",
+        "name": "scoop_scorer",
+        "parameters": [{}],
+    }
+    req = extracted_style_request(0)
+    messages = {"float32": request_to_msg(req), "packed": request_to_msg(req, packed=True)}
+    with one_node_graph(spec, domain_id, "overhead_bench") as (node, _sup):
+        client = node.create_client(ScoreActions, "/scoop_scorer/score_actions")
+        if not client.wait_for_service(timeout_sec=120):
+            raise SystemExit("overhead_bench: /scoop_scorer/score_actions did not appear within 120 s")
+
+        def call(msg) -> float:
+            t = time.monotonic()
+            future = client.call_async(msg)
+            while not future.done():
+                time.sleep(0.001)
+            res = future.result()
+            if res.error_code != ScoreActions.Response.SUCCESS:
+                raise SystemExit(f"overhead_bench: scoring failed ({res.error_code}): {res.error_msg}")
+            return time.monotonic() - t
+
+        for msg in messages.values():  # warm-up: the model's first call, the transport's buffers
+            call(msg)
+        times: dict[str, list[float]] = {k: [] for k in messages}
+        for _ in range(rounds):  # interleaved, so a load change hits both alike
+            for kind, msg in messages.items():
+                times[kind].append(call(msg))
+        sizes = {
+            k: (len(m.patches) * 4 + len(m.patch_rgb) + len(m.patch_depth) * 4) / 1e6
+            for k, m in messages.items()
+        }
+    print(
+        f"ScoreActions round trip, full grid ({N_PATCHES} patches, {N_PATCHES * PER_PATCH} candidates), {rounds} rounds:"
+    )
+    for kind, values in times.items():
+        print(f"  {kind:8s} {sizes[kind]:5.1f} MB of patches: {_spread(values)}")
+    ratio = statistics.median(times["float32"]) / statistics.median(times["packed"])
+    best = statistics.median(times["packed"])
+    verdict = "meets" if best <= ROUND_TRIP_TARGET_S else "misses"
+    print(f"  packed is {ratio:.2f}x faster; {best:.3f} s {verdict} the {ROUND_TRIP_TARGET_S} s target")
+    return times
+
+
+def _graph_file(packed: bool, directory: Path) -> Path:
+    """sim_mission.yaml with the mission node's patches.packed set."""
+    graph = yaml.safe_load(Path(resolve_graph("sim_mission")).read_text())
+    for entry in graph["nodes"]:
+        if entry.get("name") == "scoop_mission":
+            entry.setdefault("parameters", []).append({"patches.packed": packed})
+    path = directory / f"sim_mission_packed_{str(packed).lower()}.yaml"
+    path.write_text(yaml.safe_dump(graph, sort_keys=False))
+    return path
+
+
+def mission_stage_times(packed: bool, attempts: int, seed: int, directory: Path) -> list[dict[str, float]]:
+    """Run scoop_mission on the sim graph (B unreachable) and read each attempt's stage times (s)."""
+    out = directory / f"mission_packed_{str(packed).lower()}"
+    cmd = [
+        "scoop_mission", "--graph", str(_graph_file(packed, directory)), "--threshold", "1.0",
+        "--budget", str(attempts), "--seed", str(seed), "--mission-id", "overhead", "--out", str(out),
+    ]  # fmt: skip
+    print(f"[overhead_bench] {' '.join(cmd)}", flush=True)
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    record = out / "records" / "overhead.mcap"
+    if not record.exists():
+        sys.stdout.write(proc.stdout[-4000:])
+        raise SystemExit(f"overhead_bench: scoop_mission left no record (exit {proc.returncode})")
+    from scoop_planner.conversions import stage_times_from_msg
+
+    return [stage_times_from_msg(o.stage_times) for o in read_record(record, "overhead").outcomes]
+
+
+def print_stage_table(label: str, rows: list[dict[str, float]]) -> float:
+    """Per-stage medians of ``rows``; returns the median overhead outside arm motion (s)."""
+    medians = {
+        s: statistics.median([r[s] for r in rows if s in r]) for s in STAGES if any(s in r for r in rows)
+    }
+    print(f"{label}: {len(rows)} attempts, per-stage medians (s):")
+    print("  " + " ".join(f"{s:>8}" for s in STAGES))
+    print("  " + " ".join(f"{medians[s]:8.3f}" if s in medians else f"{'-':>8}" for s in STAGES))
+    values = [overhead(r) for r in rows]
+    print(f"  overhead outside arm motion ({', '.join(MOTION_STAGES)}): {_spread(values)}")
+    return statistics.median(values)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="overhead_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rounds", type=int_in(1, 100), default=8, help="round trips per transport (default 8)")
+    ap.add_argument(
+        "--attempts", type=int_in(1, 100), default=10, help="mission attempts per variant (default 10)"
+    )
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=2, help="terrain seed of the mission")
+    ap.add_argument("--baseline", action="store_true", help="also run the mission with float32 patches first")
+    ap.add_argument("--skip-mission", action="store_true", help="only the round trip")
+    ap.add_argument("--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=79)
+    args = ap.parse_args(argv)
+    round_trips(args.rounds, args.domain_id)
+    if args.skip_mission:
+        return 0
+    medians = {}
+    with tempfile.TemporaryDirectory(prefix="overhead_bench-") as tmp:
+        for packed in [False, True] if args.baseline else [True]:
+            label = "packed patches" if packed else "float32 patches (former transport)"
+            rows = mission_stage_times(packed, args.attempts, args.seed, Path(tmp))
+            medians[packed] = print_stage_table(label, rows)
+    if False in medians:
+        print(f"overhead median: float32 {medians[False]:.2f} s -> packed {medians[True]:.2f} s")
+    verdict = "meets" if medians[True] <= OVERHEAD_TARGET_S else "misses"
+    print(f"median overhead {medians[True]:.2f} s {verdict} the {OVERHEAD_TARGET_S} s target")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    sys.exit(main())
