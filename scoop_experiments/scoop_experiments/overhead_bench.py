@@ -28,41 +28,20 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import MAX_DOMAIN_ID
 from scoop_experiments.bench_graph import one_node_graph
-from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH
+from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH, full_grid_score_request
 from scoop_model.cli_args import int_in
 from scoop_model.conversions import request_to_msg
-from scoop_model.scoring import ScoreRequest
 from scoop_msgs.srv import ScoreActions
 from scoop_planner.mission import MOTION_STAGES, STAGES, overhead
 from scoop_planner.mission_record import read_record
 
 ROUND_TRIP_TARGET_S = 0.25
 OVERHEAD_TARGET_S = 1.0
-
-
-def extracted_style_request(seed: int) -> ScoreRequest:
-    """A mission-sized request whose patches look extracted: colour on the 1/255 levels."""
-    rng = np.random.default_rng(seed)
-    colour = rng.integers(0, 256, (N_PATCHES, 3, 32, 32), dtype=np.uint8) * np.float32(1.0 / 255.0)
-    depth = rng.normal(0.0, 0.01, (N_PATCHES, 1, 32, 32)).astype(np.float32)
-    patches = np.concatenate([colour, depth], axis=1)
-    n = N_PATCHES * PER_PATCH
-    return ScoreRequest(
-        np.repeat(np.arange(N_PATCHES), PER_PATCH),
-        np.tile(np.repeat([0.03, 0.05, 0.065, 0.08], 2), N_PATCHES),
-        np.tile([0, 1], n // 2),
-        patches,
-        support_patches=patches[:5],
-        support_depth=np.full(5, 0.05),
-        support_stiffness=np.zeros(5, dtype=np.uint8),
-        support_volume=np.linspace(1e-5, 5e-5, 5),
-    )
 
 
 def _spread(values: list[float]) -> str:
@@ -77,7 +56,7 @@ def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
         "name": "scoop_scorer",
         "parameters": [{}],
     }
-    req = extracted_style_request(0)
+    req = full_grid_score_request(0)
     messages = {"float32": request_to_msg(req), "packed": request_to_msg(req, packed=True)}
     with one_node_graph(spec, domain_id, "overhead_bench") as (node, _sup):
         client = node.create_client(ScoreActions, "/scoop_scorer/score_actions")

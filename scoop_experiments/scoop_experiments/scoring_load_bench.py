@@ -41,24 +41,29 @@ def rss_mb(pid: int) -> tuple[float, float]:
     return int(fields["VmRSS"][0]) / 1024, int(fields["VmHWM"][0]) / 1024
 
 
-def full_grid_request(seed: int):
-    """One ScoreActions request the size of the mission's: all grid candidates, 5 support scoops."""
-
+def full_grid_score_request(seed: int) -> ScoreRequest:
+    """One ScoreRequest the size of the mission's: all grid candidates, 5 support scoops; its
+    patches look extracted (colour on the 1/255 levels), so they can also travel packed."""
     rng = np.random.default_rng(seed)
-    patches = rng.uniform(0.0, 1.0, (N_PATCHES, 4, 32, 32)).astype(np.float32)
+    colour = rng.integers(0, 256, (N_PATCHES, 3, 32, 32), dtype=np.uint8) * np.float32(1.0 / 255.0)
+    depth = rng.normal(0.0, 0.01, (N_PATCHES, 1, 32, 32)).astype(np.float32)
+    patches = np.concatenate([colour, depth], axis=1)
     n = N_PATCHES * PER_PATCH
-    return request_to_msg(
-        ScoreRequest(
-            np.repeat(np.arange(N_PATCHES), PER_PATCH),
-            np.tile(np.repeat([0.03, 0.05, 0.065, 0.08], 2), N_PATCHES),
-            np.tile([0, 1], n // 2),
-            patches,
-            support_patches=patches[:5],
-            support_depth=np.full(5, 0.05),
-            support_stiffness=np.zeros(5, dtype=np.uint8),
-            support_volume=np.linspace(1e-5, 5e-5, 5),
-        )
+    return ScoreRequest(
+        np.repeat(np.arange(N_PATCHES), PER_PATCH),
+        np.tile(np.repeat([0.03, 0.05, 0.065, 0.08], 2), N_PATCHES),
+        np.tile([0, 1], n // 2),
+        patches,
+        support_patches=patches[:5],
+        support_depth=np.full(5, 0.05),
+        support_stiffness=np.zeros(5, dtype=np.uint8),
+        support_volume=np.linspace(1e-5, 5e-5, 5),
     )
+
+
+def full_grid_request(seed: int):
+    """:func:`full_grid_score_request` as a ScoreActions request with float32 patches."""
+    return request_to_msg(full_grid_score_request(seed))
 
 
 def summary(values: list[float]) -> str:
