@@ -79,6 +79,9 @@ from scoop_node.health import Level
 R = ExecuteScoop.Result
 PHASE_APPROACH = ScoopTrajectory.PHASE_APPROACH
 MAX_SIM_STEP = 0.05  # s of schedule per stream tick on the simulator's /clock (5x real time at 100 Hz)
+# On use_sim_time, the longest /clock stall (wall s) the stream waits through before a state that
+# stopped with it counts as lost: a simulator starved by a loaded machine, not a dead one.
+SIM_STALL_S = 30.0
 # While shutting down (SIGINT), a retraction whose current_pose is this old (wall s) is given up:
 # the controller has stopped (the whole graph gets the signal at once), nothing follows targets.
 SHUTDOWN_STALE_S = 0.5
@@ -437,19 +440,23 @@ class ArmDriverNode(Node):
                     self._apply_stiffness(wanted)
                     level = wanted
             self._target_pub.publish(pose_stamped(target, self._base_frame, self.get_clock().now().to_msg()))
-            measured = self._pose.get(state_timeout)
-            force = self._force.get(state_timeout)
+            # On the simulator's clock, states are judged by its time: while /clock stands still
+            # (a starved simulator steps nothing and publishes nothing) a state may be older by
+            # the stall, up to SIM_STALL_S (then the simulator counts as dead).
+            age = state_timeout + (min(wall - advanced_at, SIM_STALL_S) if sim_time else 0.0)
+            measured = self._pose.get(age)
+            force = self._force.get(age)
             if monitor is None and self._controller_gone_at_shutdown():
                 return "lost", measured
             if measured is None and monitor is not None:
                 raise _Abort(
                     R.CONTROLLER_UNAVAILABLE,
-                    f"no current_pose from the controller for {state_timeout:.2f} s while streaming",
+                    f"no current_pose from the controller for {age:.2f} s while streaming",
                 )
             if force is None and monitor is not None:
                 raise _Abort(
                     R.FORCE_SENSOR_UNAVAILABLE,
-                    f"no wrench on {self._wrench_topic} for {state_timeout:.2f} s while streaming: "
+                    f"no wrench on {self._wrench_topic} for {age:.2f} s while streaming: "
                     "the force limit cannot be enforced",
                     moved=True,
                 )

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import threading
@@ -208,7 +209,10 @@ def test_a_controller_that_goes_silent_while_streaming_ends_the_goal(driver, con
     t_silent = time.monotonic()
     res = get_result(handle, 60)
     assert res.status == GoalStatus.STATUS_ABORTED
-    assert res.result.error_code == R.CONTROLLER_UNAVAILABLE and "while streaming" in res.result.error_msg
+    # the fake process is the controller and the F/T broadcaster: whichever stream the driver
+    # finds stale first is named (on a loaded machine the last wrench may come before the last pose)
+    assert res.result.error_code in (R.CONTROLLER_UNAVAILABLE, R.FORCE_SENSOR_UNAVAILABLE)
+    assert "while streaming" in res.result.error_msg, res.result.error_msg
     # the watchdog (state_timeout) ended it, not the end of the 8 s trajectory
     assert time.monotonic() - t_silent < STATE_TIMEOUT + 3.0
 
@@ -343,6 +347,21 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
         running.clear()
         time.sleep(3.0)
         assert not handle.get_result_async().done()  # held, not aborted and not finished
+        running.set()
+        res = get_result(handle, 60)
+        assert res.result.error_code == R.SUCCESS, res.result.error_msg
+        # a starved simulator: /clock and the controller's pose and wrench stop together for
+        # 3 s (longer than state_timeout): the states are as old as the clock's stall, so the
+        # stream holds instead of calling the controller lost, and finishes afterwards
+        handle = _send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD))
+        time.sleep(1.0)
+        running.clear()
+        controller.send_signal(signal.SIGSTOP)
+        try:
+            time.sleep(STATE_TIMEOUT + 1.0)
+            assert not handle.get_result_async().done()  # held, not aborted
+        finally:
+            controller.send_signal(signal.SIGCONT)
         running.set()
         res = get_result(handle, 60)
         assert res.result.error_code == R.SUCCESS, res.result.error_msg
