@@ -4,7 +4,8 @@
   (declare, validate on set, apply after set);
 - :mod:`scoop_node.main`: :func:`run`, the node main (executor choice documented there);
 - :mod:`scoop_node.docs`: the README parameter tables generated from the specs;
-- :mod:`scoop_node.ros2msg`: message classes by type name and their ros2msg definitions.
+- :mod:`scoop_node.ros2msg`: message classes by type name and their ros2msg definitions;
+- :mod:`scoop_node.images`: numpy arrays as sensor_msgs/Image (the one builder).
 """
 
 from scoop_node.errors import NodeError, ParameterError

@@ -16,6 +16,7 @@ from std_msgs.msg import Header
 
 from scoop_description.transforms import TransformError, quaternion_from_rotation, rotation_from_quaternion
 from scoop_msgs.msg import RGBDObservation
+from scoop_node.images import depth_mm, image_message
 from scoop_perception.errors import InvalidImageError, InvalidInputError
 from scoop_perception.observation import Observation
 
@@ -81,48 +82,17 @@ def depth_from_image(msg: Image) -> np.ndarray:
 
 def rgb_to_image(rgb: np.ndarray, header: Header) -> Image:
     """rgb8 sensor_msgs/Image from (H, W, 3) uint8."""
-    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
-    height, width = rgb.shape[:2]
-    return Image(
-        header=header,
-        height=height,
-        width=width,
-        encoding="rgb8",
-        is_bigendian=0,
-        step=3 * width,
-        data=rgb.tobytes(),
-    )
+    return image_message(rgb, "rgb8", header)
 
 
 def depth_to_image(depth_m: np.ndarray, header: Header) -> Image:
     """32FC1 (metres, little-endian) sensor_msgs/Image from (H, W) float."""
-    depth = np.ascontiguousarray(depth_m, dtype="<f4")
-    height, width = depth.shape
-    return Image(
-        header=header,
-        height=height,
-        width=width,
-        encoding="32FC1",
-        is_bigendian=0,
-        step=4 * width,
-        data=depth.tobytes(),
-    )
+    return image_message(depth_m, "32FC1", header)
 
 
 def depth_to_image_mm(depth_m: np.ndarray, header: Header) -> Image:
     """16UC1 (millimetres) sensor_msgs/Image, as the RealSense driver publishes; NaN -> 0."""
-    depth = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
-    mm = np.clip(np.rint(depth * 1000.0), 0, 65535).astype("<u2")
-    height, width = mm.shape
-    return Image(
-        header=header,
-        height=height,
-        width=width,
-        encoding="16UC1",
-        is_bigendian=0,
-        step=2 * width,
-        data=mm.tobytes(),
-    )
+    return image_message(depth_mm(depth_m), "16UC1", header)
 
 
 def intrinsics_from_camera_info(msg: CameraInfo) -> np.ndarray:

@@ -21,6 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from scoop_msgs.msg import ScoopAction, ScoopOutcome, ScoopTrajectory, StageTimes
+from scoop_node.images import image_message
 from scoop_perception.conversions import (
     camera_info_from_intrinsics,
     depth_to_image,
@@ -216,36 +217,19 @@ def duration_from_s(seconds: float) -> Duration:
 
 def rgb8_image(rgb: np.ndarray, frame_id: str, stamp: Time) -> Image:
     """A (H, W, 3) uint8 array as a sensor_msgs/Image, encoding rgb8."""
-    arr = np.ascontiguousarray(rgb, dtype=np.uint8)
-    if arr.ndim != 3 or arr.shape[2] != 3:
-        raise PlannerError(f"rgb image of shape {arr.shape}: expected (H, W, 3)")
-    h, w, _ = arr.shape
-    return Image(
-        header=Header(stamp=stamp, frame_id=frame_id),
-        height=h,
-        width=w,
-        encoding="rgb8",
-        is_bigendian=0,
-        step=3 * w,
-        data=arr.tobytes(),
-    )
+    return _image(rgb, "rgb8", frame_id, stamp)
 
 
 def float_image(values: np.ndarray, frame_id: str, stamp: Time) -> Image:
     """A (H, W) map as a sensor_msgs/Image, encoding 32FC1 (little endian; NaN kept)."""
-    arr = np.ascontiguousarray(values, dtype="<f4")
-    if arr.ndim != 2:
-        raise PlannerError(f"map of shape {arr.shape}: expected (H, W)")
-    h, w = arr.shape
-    return Image(
-        header=Header(stamp=stamp, frame_id=frame_id),
-        height=h,
-        width=w,
-        encoding="32FC1",
-        is_bigendian=0,
-        step=4 * w,
-        data=arr.tobytes(),
-    )
+    return _image(values, "32FC1", frame_id, stamp)
+
+
+def _image(pixels: np.ndarray, encoding: str, frame_id: str, stamp: Time) -> Image:
+    try:
+        return image_message(pixels, encoding, Header(stamp=stamp, frame_id=frame_id))
+    except ValueError as err:
+        raise PlannerError(str(err)) from err
 
 
 def float_image_values(msg: Image) -> np.ndarray:

@@ -9,24 +9,18 @@ from std_msgs.msg import Header
 
 from scoop_description.transforms import quaternion_from_rotation, rotation_from_quaternion, transform
 from scoop_msgs.msg import ScoopGroundTruth
+from scoop_node.images import depth_mm, image_message
 from scoop_sim.materials import MATERIAL_NAMES
 
 
 def rgb_to_image(rgb: np.ndarray, header: Header) -> Image:
     """(H, W, 3) uint8 -> sensor_msgs/Image rgb8."""
-    h, w = rgb.shape[:2]
-    return Image(
-        header=header, height=h, width=w, encoding="rgb8", is_bigendian=0, step=w * 3, data=rgb.tobytes()
-    )
+    return image_message(rgb, "rgb8", header)
 
 
 def depth_to_image_mm(depth_m: np.ndarray, header: Header) -> Image:
     """(H, W) float metres -> sensor_msgs/Image 16UC1 millimetres (0 = no return), as a RealSense."""
-    mm = np.clip(np.rint(np.nan_to_num(depth_m, nan=0.0) * 1000.0), 0, 65535).astype("<u2")
-    h, w = mm.shape
-    return Image(
-        header=header, height=h, width=w, encoding="16UC1", is_bigendian=0, step=w * 2, data=mm.tobytes()
-    )
+    return image_message(depth_mm(depth_m), "16UC1", header)
 
 
 def camera_info(K: np.ndarray, width: int, height: int, header: Header) -> CameraInfo:
