@@ -10,7 +10,8 @@ trip, each with float32 patches (the former transport) against packed ones (issu
    ``--attempts`` attempts runs; per-stage medians from the mission's record, and the median
    overhead outside arm motion (every stage but ``move`` and ``execute``) against the 1.0 s
    target. ``--baseline`` runs the same mission first with ``patches.packed: false`` (float32
-   both ways) for the before / after.
+   both ways) for the before / after; ``--camera-rates 2 6`` runs it once per simulated camera
+   rate (each capture waits for a frame newer than its request).
 
     python -m scoop_experiments.overhead_bench [--rounds 8] [--attempts 10] [--baseline] [--skip-mission]
 
@@ -34,7 +35,7 @@ from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import MAX_DOMAIN_ID
 from scoop_experiments.bench_graph import one_node_graph
 from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH, full_grid_score_request
-from scoop_model.cli_args import int_in
+from scoop_model.cli_args import float_in, int_in
 from scoop_model.conversions import request_to_msg
 from scoop_msgs.srv import ScoreActions
 from scoop_planner.mission import MOTION_STAGES, STAGES, overhead
@@ -95,22 +96,26 @@ def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
     return times
 
 
-def _graph_file(packed: bool, directory: Path) -> Path:
-    """sim_mission.yaml with the mission node's patches.packed set."""
+def _graph_file(packed: bool, directory: Path, camera_rate: float | None = None) -> Path:
+    """sim_mission.yaml with the mission node's patches.packed set (and the sim's camera_rate)."""
     graph = yaml.safe_load(Path(resolve_graph("sim_mission")).read_text())
     for entry in graph["nodes"]:
         if entry.get("name") == "scoop_mission":
             entry.setdefault("parameters", []).append({"patches.packed": packed})
-    path = directory / f"sim_mission_packed_{str(packed).lower()}.yaml"
+        if entry.get("name") == "scoop_sim" and camera_rate is not None:
+            entry.setdefault("parameters", []).append({"camera_rate": camera_rate})
+    path = directory / f"sim_mission_packed_{str(packed).lower()}_camera_{camera_rate}.yaml"
     path.write_text(yaml.safe_dump(graph, sort_keys=False))
     return path
 
 
-def mission_stage_times(packed: bool, attempts: int, seed: int, directory: Path) -> list[dict[str, float]]:
+def mission_stage_times(
+    packed: bool, attempts: int, seed: int, directory: Path, camera_rate: float | None = None
+) -> list[dict[str, float]]:
     """Run scoop_mission on the sim graph (B unreachable) and read each attempt's stage times (s)."""
-    out = directory / f"mission_packed_{str(packed).lower()}"
+    out = directory / f"mission_packed_{str(packed).lower()}_camera_{camera_rate}"
     cmd = [
-        "scoop_mission", "--graph", str(_graph_file(packed, directory)), "--threshold", "1.0",
+        "scoop_mission", "--graph", str(_graph_file(packed, directory, camera_rate)), "--threshold", "1.0",
         "--budget", str(attempts), "--seed", str(seed), "--mission-id", "overhead", "--out", str(out),
     ]  # fmt: skip
     print(f"[overhead_bench] {' '.join(cmd)}", flush=True)
@@ -146,21 +151,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=2, help="terrain seed of the mission")
     ap.add_argument("--baseline", action="store_true", help="also run the mission with float32 patches first")
     ap.add_argument("--skip-mission", action="store_true", help="only the round trip")
+    ap.add_argument("--skip-round-trip", action="store_true", help="only the mission")
+    ap.add_argument(
+        "--camera-rates",
+        type=float_in(0.5, 30.0),
+        nargs="+",
+        default=None,
+        help="run the packed mission once per simulated camera rate (Hz; default: the graph's)",
+    )
     ap.add_argument("--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=79)
     args = ap.parse_args(argv)
-    round_trips(args.rounds, args.domain_id)
+    if not args.skip_round_trip:
+        round_trips(args.rounds, args.domain_id)
     if args.skip_mission:
         return 0
+    runs = [(False, None)] if args.baseline else []
+    runs += [(True, rate) for rate in (args.camera_rates or [None])]
     medians = {}
     with tempfile.TemporaryDirectory(prefix="overhead_bench-") as tmp:
-        for packed in [False, True] if args.baseline else [True]:
+        for packed, rate in runs:
             label = "packed patches" if packed else "float32 patches (former transport)"
-            rows = mission_stage_times(packed, args.attempts, args.seed, Path(tmp))
-            medians[packed] = print_stage_table(label, rows)
-    if False in medians:
-        print(f"overhead median: float32 {medians[False]:.2f} s -> packed {medians[True]:.2f} s")
-    verdict = "meets" if medians[True] <= OVERHEAD_TARGET_S else "misses"
-    print(f"median overhead {medians[True]:.2f} s {verdict} the {OVERHEAD_TARGET_S} s target")
+            label += f", camera {rate:g} Hz" if rate is not None else ""
+            rows = mission_stage_times(packed, args.attempts, args.seed, Path(tmp), rate)
+            medians[label] = print_stage_table(label, rows)
+    for label, value in medians.items():
+        verdict = "meets" if value <= OVERHEAD_TARGET_S else "misses"
+        print(f"median overhead {value:.2f} s ({label}) {verdict} the {OVERHEAD_TARGET_S} s target")
     return 0
 
 
