@@ -10,7 +10,10 @@ Offers:
   stamped and received after the request arrived (less ``capture.max_age`` s), so the image
   shows the scene after the request (stamps are compared with this node's clock: set
   ``use_sim_time`` alike on camera and node), and returns it with a unique id, metric
-  32FC1 depth, the intrinsics and ``cell.T_tray_camera``.
+  32FC1 depth, the intrinsics and ``cell.T_tray_camera``. A camera_info with non-zero D
+  (plumb_bob, rational_polynomial, equidistant) has both images undistorted onto K's pinhole
+  image first (``undistort.py``; the observation's D is then zero); another model with
+  non-zero D is refused with INVALID_IMAGE naming the valid ones.
 - ``~/observation`` (scoop_msgs/msg/RGBDObservation, reliable, transient local, depth
   ``history_size``): every captured observation. The patch and volume nodes subscribe to
   it and keep their own bounded cache, so a later request can name an observation by id
@@ -45,6 +48,7 @@ from scoop_perception.observation import Observation, new_observation_id
 from scoop_perception.observation_store import ObservationStore
 from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
 from scoop_perception.tray_geometry import valid_depth_mask
+from scoop_perception.undistort import Undistorter
 
 MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
 MAX_FUTURE_STAMP_S = 10.0  # images stamped further ahead of this node's clock are dropped
@@ -137,6 +141,7 @@ class CaptureNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_capture")
         self.params = Parameters(self, PARAMETERS)
+        self._undistorter = Undistorter()
 
         self._lock = threading.Condition()
         self._sync: StampSynchronizer[Image] = StampSynchronizer(
@@ -303,6 +308,8 @@ class CaptureNode(Node):
             raise InvalidImageError(
                 f"camera_info is {info.width}x{info.height} but the images are {rgb.shape[1]}x{rgb.shape[0]}"
             )
+        # aligned depth shares the colour camera's lens: both become the pinhole images of K
+        rgb, depth = self._undistorter.apply(rgb, depth, K, np.asarray(info.d), info.distortion_model)
         if not valid_depth_mask(depth).any():
             raise InvalidImageError("the depth image has no valid pixel (all 0 or NaN)")
         frame_id = self.get_parameter("frame_id").value or pair.color.header.frame_id

@@ -20,6 +20,7 @@ from scoop_perception.conversions import (
     depth_from_image,
     depth_to_image,
     depth_to_image_mm,
+    rgb_from_image,
     rgb_to_image,
 )
 from scoop_perception.patches import unpack_patches
@@ -49,6 +50,7 @@ class FakeCamera:
         self.info = node.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 5)
         self.lock = threading.Lock()
         self.scene: tuple[np.ndarray, np.ndarray, str] | None = None
+        self.distortion: tuple[str, list[float]] = ("plumb_bob", [0.0] * 5)  # (model, D) of camera_info
         self.timer = node.create_timer(0.1, self.publish)
 
     def show(self, rgb: np.ndarray, depth: np.ndarray, depth_encoding: str = "32FC1") -> None:
@@ -73,7 +75,9 @@ class FakeCamera:
         self.depth.publish(
             depth_to_image_mm(depth, header) if encoding == "16UC1" else depth_to_image(depth, header)
         )
-        self.info.publish(camera_info_from_intrinsics(cell.K_cell(), rgb.shape[1], rgb.shape[0], header))
+        info = camera_info_from_intrinsics(cell.K_cell(), rgb.shape[1], rgb.shape[0], header)
+        info.distortion_model, info.d = self.distortion[0], list(self.distortion[1])
+        self.info.publish(info)
 
 
 def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
@@ -193,6 +197,22 @@ def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
     )
     camera.show(full_rgb, full_depth)
     assert call(capture, CaptureObservation.Request(timeout=5.0)).error_code == 0
+    # A lens with distortion: images are undistorted onto K's pinhole image (D then all zero in
+    # the observation); a model the node cannot undo is refused with the valid ones.
+    camera.distortion = ("plumb_bob", [-0.12, 0.05, 0.001, -0.002, 0.0])
+    time.sleep(0.5)  # the next camera_info carries it
+    reply = call(capture, CaptureObservation.Request(timeout=5.0))
+    assert reply.error_code == 0, reply.error_msg
+    assert not any(reply.observation.camera_info.d)
+    assert not np.array_equal(rgb_from_image(reply.observation.rgb), full_rgb)  # remapped
+    camera.distortion = ("fov_custom", [0.3])
+    time.sleep(0.5)
+    reply = call(capture, CaptureObservation.Request(timeout=5.0))
+    assert (
+        reply.error_code == CaptureObservation.Response.INVALID_IMAGE
+        and "valid: plumb_bob" in reply.error_msg
+    )
+    camera.distortion = ("plumb_bob", [0.0] * 5)
     assert all(running.alive(name) for name in running.names)
 
 
