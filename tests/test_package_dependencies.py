@@ -25,8 +25,11 @@ PYTHON_PACKAGES = sorted(p.parent.name for p in ROOT.glob("scoop_*/setup.py"))
 # scoop_model reads perception's patches (its inputs); scoop_bringup starts graphs and is the
 # test harness of every package's graph tests, so it may use nothing above the interfaces.
 # scoop_node (the node shape: parameter specs, the main) sits at the bottom beside them.
-BOTTOM = {"scoop_msgs", "scoop_description", "scoop_node"}
+# tf2_msgs (the tf2 interfaces, built in the workspace: no wheel exists) is an interface
+# package beside scoop_msgs.
+BOTTOM = {"tf2_msgs", "scoop_msgs", "scoop_description", "scoop_node"}
 LOWER = {
+    "tf2_msgs": set(),
     "scoop_msgs": set(),
     "scoop_description": set(),
     "scoop_node": set(),
@@ -61,7 +64,8 @@ KEYS = {
     "websockets": "python3-websockets",
     "yaml": "python3-yaml",
 }
-WORKSPACE = set(PYTHON_PACKAGES) | {"scoop_msgs"}
+INTERFACE_PACKAGES = {"scoop_msgs", "tf2_msgs"}  # ament_cmake, rosidl: no Python of their own
+WORKSPACE = set(PYTHON_PACKAGES) | INTERFACE_PACKAGES
 ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs", "launch", "launch_ros"}
 ROS |= {
     "diagnostic_msgs",
@@ -76,7 +80,7 @@ ROS |= {
     "unique_identifier_msgs",
     "visualization_msgs",
 } | set(PYTHON_PACKAGES)
-ROS.add("scoop_msgs")
+ROS |= INTERFACE_PACKAGES
 
 
 def _imports(files: list[pathlib.Path]) -> set[str]:
@@ -138,7 +142,7 @@ def test_no_package_imports_a_higher_layer(package):
 
 
 def test_the_layers_cover_every_package_and_run_one_way():
-    assert set(PYTHON_PACKAGES) | {"scoop_msgs"} == set(LOWER)
+    assert set(PYTHON_PACKAGES) | INTERFACE_PACKAGES == set(LOWER)
     done: set[str] = set()
     pending = dict(LOWER)
     while pending:  # peel off the packages whose allowed imports are all placed: no cycle
