@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scoop_description import UR5E
-from scoop_description.transforms import rot_z, transform
+from scoop_description.kinematics import T_BASELINK_BASE, dh_frames, dh_transform
 from scoop_planner.errors import PlannerError
 
 __all__ = [
@@ -61,19 +61,6 @@ DEFAULT_UPPER = UR5E.joint_upper
 
 class KinematicsError(PlannerError):
     """Joint vectors or poses of the wrong shape or with non-finite values."""
-
-
-def _dh(q: float, d: float, a: float, alpha: float) -> np.ndarray:
-    ct, st = math.cos(q), math.sin(q)
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    return np.array(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
 
 
 def _inv(T: np.ndarray) -> np.ndarray:
@@ -117,7 +104,7 @@ class UR5eKinematics:
     upper: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_UPPER))
 
     # ``base_link`` of ur_description is the DH base turned by pi about z.
-    T_baselink_base = transform(rot_z(math.pi), np.zeros(3))
+    T_baselink_base = T_BASELINK_BASE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_flange_tool", _check_pose(self.T_flange_tool))
@@ -131,14 +118,7 @@ class UR5eKinematics:
     # ----------------------------------------------------------------- forward kinematics
     def joint_frames(self, q: np.ndarray) -> np.ndarray:
         """Frames (7, 4, 4) in base_link: DH frame 0 (base) to 6 (flange) for joints ``q`` (6,)."""
-        q = _check_joints(q)
-        out = np.empty((7, 4, 4))
-        T = self.T_baselink_base.copy()
-        out[0] = T
-        for i in range(6):
-            T = T @ _dh(q[i], DH_D[i], DH_A[i], DH_ALPHA[i])
-            out[i + 1] = T
-        return out
+        return dh_frames(_check_joints(q))
 
     def fk_flange(self, q: np.ndarray) -> np.ndarray:
         """``T_baselink_flange`` (4, 4) for joints ``q`` (6,)."""
@@ -209,9 +189,9 @@ class UR5eKinematics:
                     q6 = q6_free
                 else:
                     q6 = math.atan2(-(s1 * y6[0] - c1 * y6[1]) / s5, (s1 * x6[0] - c1 * x6[1]) / s5)
-                T01 = _dh(q1, d1, 0.0, DH_ALPHA[0])
-                T45 = _dh(q5, d5, 0.0, DH_ALPHA[4])
-                T56 = _dh(q6, d6, 0.0, DH_ALPHA[5])
+                T01 = dh_transform(0.0, d1, DH_ALPHA[0], q1)
+                T45 = dh_transform(0.0, d5, DH_ALPHA[4], q5)
+                T56 = dh_transform(0.0, d6, DH_ALPHA[5], q6)
                 T14 = _inv(T01) @ T @ _inv(T45 @ T56)
                 px, py = T14[0, 3], T14[1, 3]
                 c3 = (px * px + py * py - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)

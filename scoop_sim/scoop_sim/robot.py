@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from scoop_description import CELL, UR5E
+from scoop_description.kinematics import dh_transform
 from scoop_description.transforms import matrix_from_pose, quaternion_from_rotation, rot_y
 
 UR5E_A = UR5E.dh_a  # m
@@ -61,27 +62,6 @@ SCOOP_LIP = 0.03  # m, depth of the flat bottom below the edge
 SCOOP_WALL = 0.015  # m, side/back wall height above the edge
 SCOOP_THICKNESS = 0.002  # m, sheet thickness
 SCOOP_MASS = 0.35  # kg, steel scoop and handle
-
-
-def dh_transform(a: float, d: float, alpha: float, theta: float = 0.0) -> np.ndarray:
-    """Standard DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha), 4x4."""
-    ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return np.array(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
-
-
-def fk_base_flange(q: np.ndarray) -> np.ndarray:
-    """Forward kinematics from the DH table: T_base_link_tool0 (4x4) for joint angles q (6,)."""
-    T = np.diag([-1.0, -1.0, 1.0, 1.0])  # base_link -> DH frame 0 (Rz(pi))
-    for i in range(6):
-        T = T @ dh_transform(UR5E_A[i], UR5E_D[i], UR5E_ALPHA[i], float(q[i]))
-    return T
 
 
 def _fmt(v: np.ndarray | tuple) -> str:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from scoop_description import CELL
+from scoop_description.kinematics import fk_base_flange
 from scoop_description.transforms import matrix_from_pose
-from scoop_sim.robot import fk_base_flange
 from scoop_sim.scene import build_model, camera_fovy
 from scoop_sim.sim import Q_READY
 

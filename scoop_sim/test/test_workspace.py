@@ -8,8 +8,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from scoop_description import CELL
+from scoop_description.kinematics import fk_base_flange
 from scoop_description.transforms import matrix_from_pose
-from scoop_sim.robot import fk_base_flange
 from scoop_sim.workspace import (
     MAX_TIP_REACH,
     REACH_MARGIN,
