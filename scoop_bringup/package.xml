@@ -8,6 +8,12 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>scoop_description</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
@@ -19,7 +25,7 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>diagnostic_msgs</test_depend>
-  <test_depend>sensor_msgs</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
   <test_depend>python3-mcap-ros2</test_depend>
   <test_depend>python3-websockets</test_depend>
 

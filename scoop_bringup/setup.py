@@ -29,6 +29,7 @@ setup(
             "scoop_run = scoop_bringup.run_cli:main",
             "echo_node = scoop_bringup.echo_node:main",
             "foxglove_bridge_node = scoop_bringup.foxglove_bridge_node:main",
+            "tf_node = scoop_bringup.tf_node:main",
         ],
     },
 )

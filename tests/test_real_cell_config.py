@@ -222,6 +222,15 @@ def test_the_graph_is_the_sim_graph_without_the_simulator(graph):
         assert (node["package"], node["executable"]) == (sim[name]["package"], sim[name]["executable"])
 
 
+def test_every_tf_frame_has_one_parent_on_the_real_cell(graph, realsense):
+    # the UR driver's robot_state_publisher owns the arm's links and its tcp_pose_broadcaster
+    # tool0_controller; realsense-ros's own tree would be a second parent of the optical frame
+    tf = _inline(graph["scoop_tf"])
+    assert tf["arm"] is False and tf["tool0_controller"] is False
+    assert tf["calibration"] == "cell" and tf["camera_frame"] == "camera_color_optical_frame"
+    assert realsense["publish_tf"] is False
+
+
 def test_every_inline_parameter_is_one_the_node_declares(graph):
     for name, node in graph.items():
         module = importlib.import_module(f"{node['package']}.{node['executable']}")

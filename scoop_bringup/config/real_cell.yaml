@@ -10,6 +10,22 @@
 # the nodes' defaults (what the simulator serves), so this file shows the whole wiring;
 # tests/test_real_cell_config.py checks it against the vendor YAML files.
 nodes:
+  - package: scoop_bringup
+    executable: tf_node
+    name: scoop_tf
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      # the UR driver's robot_state_publisher owns base_link -> ... -> tool0 (and base) and its
+      # tcp_pose_broadcaster base -> tool0_controller: here only base_link -> tray,
+      # tray -> camera_color_optical_frame (calibration: cell) and tool0 -> scoop_tip
+      - arm: false
+        tool0_controller: false
+        calibration: cell          # external: a hand-eye calibration's publisher owns tray -> camera
+        camera_frame: camera_color_optical_frame   # realsense-ros: camera name camera
+    required: false
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
   - package: scoop_perception
     executable: capture_node
     name: scoop_capture

@@ -12,6 +12,16 @@ nodes:
     parameters:
       - package://scoop_description/config/cell.yaml
     required: true
+  - package: scoop_bringup
+    executable: tf_node
+    name: scoop_tf
+    parameters:
+      - package://scoop_description/config/cell.yaml
+      - {tool0_controller: true}  # no UR driver here: the simulator's wrench frame hangs on tool0
+    required: false               # /tf_static and /tf are for viewers and records; no node reads them
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
   - package: scoop_perception
     executable: capture_node
     name: scoop_capture
