@@ -223,10 +223,10 @@ def test_the_graph_is_the_sim_graph_without_the_simulator(graph):
 
 
 def test_every_tf_frame_has_one_parent_on_the_real_cell(graph, realsense):
-    # the UR driver's robot_state_publisher owns the arm's links and its tcp_pose_broadcaster
-    # tool0_controller; realsense-ros's own tree would be a second parent of the optical frame
+    # the UR driver's robot_state_publisher owns the arm's links and (from the cell's URDF)
+    # scoop_tip, its tcp_pose_broadcaster tool0_controller; realsense-ros's own tree would be a second parent of the optical frame
     tf = _inline(graph["scoop_tf"])
-    assert tf["arm"] is False and tf["tool0_controller"] is False
+    assert tf["arm"] is False and tf["tool"] is False and tf["tool0_controller"] is False
     assert tf["calibration"] == "cell" and tf["camera_frame"] == "camera_color_optical_frame"
     assert realsense["publish_tf"] is False
 

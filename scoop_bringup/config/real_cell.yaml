@@ -15,10 +15,11 @@ nodes:
     name: scoop_tf
     parameters:
       - package://scoop_description/config/cell.yaml
-      # the UR driver's robot_state_publisher owns base_link -> ... -> tool0 (and base) and its
-      # tcp_pose_broadcaster base -> tool0_controller: here only base_link -> tray,
-      # tray -> camera_color_optical_frame (calibration: cell) and tool0 -> scoop_tip
+      # the UR driver's robot_state_publisher owns base_link -> ... -> tool0 (and base) and, from
+      # the cell's URDF (README, step 1), tool0 -> scoop_tip; its tcp_pose_broadcaster publishes
+      # base -> tool0_controller: here only base_link -> tray and tray -> camera_color_optical_frame
       - arm: false
+        tool: false
         tool0_controller: false
         calibration: cell          # external: a hand-eye calibration's publisher owns tray -> camera
         camera_frame: camera_color_optical_frame   # realsense-ros: camera name camera

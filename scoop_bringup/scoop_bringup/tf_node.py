@@ -3,16 +3,16 @@
 - ``/tf_static`` (tf2_msgs/TFMessage; reliable, transient local, depth 1, as tf2's static
   broadcaster: a subscriber that joins later still gets it): ``base_link -> tray``,
   ``tray -> <camera_frame>`` (``cell.T_tray_camera``, the hand-eye calibration; left out with
-  ``calibration: external``), ``tool0 -> scoop_tip`` (``cell.T_flange_tip``), and with ``arm``
+  ``calibration: external``), with ``tool`` ``tool0 -> scoop_tip`` (``cell.T_flange_tip``), with ``arm``
   ``base_link -> base`` (UR's DH base), with ``tool0_controller`` ``tool0 -> tool0_controller``.
   Published once at start, and again, whole, when ``cell.T_tray_camera`` is set.
 - ``/tf`` (reliable, volatile, depth 100, as tf2's broadcaster), with ``arm``: ``base_link ->
   tool0`` by forward kinematics of each ``joint_states_topic`` message, stamped with its stamp.
 
 The transforms come from scoop_description (tf_tree, kinematics); this node only converts.
-On the real cell the UR driver's robot_state_publisher owns the arm's links: run it there with
-``arm: false`` (scoop_bringup/config/real_cell.yaml), so ``scoop_tip`` hangs on the driver's
-``tool0``.
+On the real cell the UR driver's robot_state_publisher owns the arm's links and, from the
+cell's URDF, ``tool0 -> scoop_tip``: run it there with ``arm: false`` and ``tool: false``
+(scoop_bringup/config/real_cell.yaml).
 """
 
 from __future__ import annotations
@@ -99,6 +99,13 @@ PARAMETERS = (
         read_only=True,
     ),
     Param(
+        "tool",
+        "bool",
+        True,
+        "publish tool0 -> scoop_tip (cell.T_flange_tip; false where the cell's URDF has it as a fixed joint)",
+        read_only=True,
+    ),
+    Param(
         "tool0_controller",
         "bool",
         False,
@@ -139,6 +146,7 @@ class TfNode(Node):
             T_tray_camera=T_tray_camera if T_tray_camera is not None else p["cell.T_tray_camera"],
             camera=p["calibration"] == "cell",
             arm=self._arm,
+            tool=bool(p["tool"]),
             tool0_controller=bool(p["tool0_controller"]),
         )
 

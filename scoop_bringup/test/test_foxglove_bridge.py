@@ -219,4 +219,4 @@ def test_the_layout_places_every_panel_and_shows_only_forwarded_topics():
     ):
         assert topic in shown, topic
     frames = {c["followTf"] for c in panels.values() if "followTf" in c}
-    assert frames == {"tray", "base_link"}
+    assert frames == {"tray"}, "one fixed frame: tf_node puts base_link, the tool and the camera in it"

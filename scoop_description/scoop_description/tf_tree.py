@@ -13,8 +13,8 @@ parent's; m, rad):
 
 ``base_link`` is the root: the compliance controller's ``robot_base_link``, so the targets and
 ``current_pose`` the graph exchanges are in the root frame. On the real cell the UR driver's
-robot_state_publisher owns ``base_link -> ... -> tool0`` (and ``base``): then leave out the arm
-(``arm=False``) and ``tool0 -> scoop_tip`` hangs on its ``tool0``.
+robot_state_publisher owns ``base_link -> ... -> tool0`` (and ``base``) and, with the cell's URDF,
+``tool0 -> scoop_tip``: then leave out the arm and the tool (``arm=False, tool=False``).
 """
 
 from __future__ import annotations
@@ -73,6 +73,7 @@ def static_transforms(
     T_tray_camera: Sequence[float] | None = None,
     camera: bool = True,
     arm: bool = True,
+    tool: bool = True,
     tool0_controller: bool = False,
 ) -> list[FrameTransform]:
     """The static edges of the cell (what /tf_static carries), from cell.yaml's poses.
@@ -84,6 +85,7 @@ def static_transforms(
             (m, rad) instead of the cell's.
         camera: include ``tray -> camera_frame`` (False: a calibration tool publishes it).
         arm: include ``base_link -> base`` (False: the UR driver's robot_state_publisher does).
+        tool: include ``tool0 -> scoop_tip`` (False: a URDF's fixed joint gives it).
         tool0_controller: include ``tool0 -> tool0_controller`` (the simulator's wrench frame).
     """
     out = [FrameTransform(BASE_LINK, TRAY, invert_transform(matrix_from_pose(cell.T_tray_base)))]
@@ -92,7 +94,8 @@ def static_transforms(
         out.append(FrameTransform(TRAY, camera_frame, matrix_from_pose(pose)))
     if arm:
         out.append(FrameTransform(BASE_LINK, UR_BASE, T_BASELINK_BASE.copy()))
-    out.append(FrameTransform(TOOL0, SCOOP_TIP, matrix_from_pose(cell.T_flange_tip)))
+    if tool:
+        out.append(FrameTransform(TOOL0, SCOOP_TIP, matrix_from_pose(cell.T_flange_tip)))
     if tool0_controller:
         out.append(FrameTransform(TOOL0, TOOL0_CONTROLLER, np.eye(4)))
     return out

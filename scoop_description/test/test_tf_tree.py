@@ -66,6 +66,7 @@ def test_a_calibration_replaces_the_cells_camera_pose_and_options_drop_edges():
     np.testing.assert_allclose(lookup(edges, TRAY, "cam"), matrix_from_pose(calibrated), atol=1e-12)
     children = {e.child for e in static_transforms(CELL, camera=False, arm=False)}
     assert children == {TRAY, SCOOP_TIP}
+    assert {e.child for e in static_transforms(CELL, arm=False, tool=False)} == {TRAY, CAMERA_FRAME}
     with_tcp = {e.child for e in static_transforms(CELL, tool0_controller=True)}
     assert with_tcp == {TRAY, CAMERA_FRAME, UR_BASE, SCOOP_TIP, TOOL0_CONTROLLER}
     np.testing.assert_allclose(lookup(tree(tool0_controller=True), TOOL0, TOOL0_CONTROLLER), np.eye(4))
