@@ -94,3 +94,27 @@ def test_tf_node_publishes_the_cells_frames_latched_and_the_arm_from_joint_state
     np.testing.assert_allclose(T, matrix_from_pose(calibrated), atol=1e-9)
     assert len(static.transforms) == 5
     assert graph.graphs[0].alive("scoop_tf")
+
+
+def test_on_the_real_cell_tf_node_leaves_the_arm_and_tool_to_the_ur_driver(graph, ros_node):
+    graph.start(
+        [
+            {
+                "package": "scoop_bringup",
+                "executable": "tf_node",
+                "name": "scoop_tf",
+                "parameters": [
+                    "package://scoop_description/config/cell.yaml",
+                    {"arm": False, "tool": False, "camera_frame": "cam_optical"},
+                ],
+            }
+        ]
+    )
+    wait_for_topic(ros_node, "/tf_static", timeout=60)
+    static = receive(ros_node, TFMessage, "/tf_static", timeout=30, qos=LATCHED)
+    assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} == {
+        ("base_link", "tray"),
+        ("tray", "cam_optical"),
+    }
+    time.sleep(0.5)  # the node's endpoints are announced together: a joint-state reader would be seen
+    assert ros_node.count_subscribers("/joint_states") == 0
