@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scoop_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
   <exec_depend>scoop_perception</exec_depend>
   <exec_depend>scoop_node</exec_depend>

@@ -148,6 +148,15 @@ def test_mission_outcomes_are_on_the_topic_and_in_the_record(graph, ros_node, tm
     assert [o.attempt for o in got] == [o.attempt for o in rec.outcomes] == [1, 2]
     assert [o.volume for o in got] == [o.volume for o in rec.outcomes] == [o.volume for o in res.outcomes]
     assert sorted(rec.patches) == [1, 2]  # each scoop's support patch is recorded
+    for attempt in (1, 2):  # each scoop replays with the cell's tf tree (scoop_tf) and the arm's /tf
+        topics = [v.topic for v in rec.views[attempt]]
+        assert topics.count("/tf_static") == 1 and "/tf" in topics, sorted(set(topics))
+        static = next(v for v in rec.views[attempt] if v.topic == "/tf_static").decode()
+        assert {t.child_frame_id for t in static.transforms} >= {
+            "tray",
+            "camera_color_optical_frame",
+            "scoop_tip",
+        }
     # Stage times: every stage of every executed attempt in the result, all but the record time
     # on the topic (it ends after the outcome is published) and in the record (noted after it).
     for o, published, recorded in zip(res.outcomes, got, rec.outcomes, strict=True):

@@ -80,7 +80,8 @@ from scoop_planner.mission_record import (
     record_path,
     validate_mission_id,
 )
-from scoop_planner.mission_recorder import MissionRecorder, RecordOptions
+from scoop_planner.mission_recorder import MissionRecorder, RecordOptions, StaticFrames
+from tf2_msgs.msg import TFMessage
 
 OUTCOMES_TOPIC = "/scoop/outcomes"
 TRAY_FRAME = "tray"
@@ -385,8 +386,9 @@ class MissionNode(Node):
             ("topics.current_pose", PoseStamped),
             ("topics.wrench", WrenchStamped),
             ("joint_states_topic", JointState),
+            ("/tf", TFMessage),  # tf_node's arm frames (a fixed name, as tf2's)
         ):
-            topic = str(self.get_parameter(param).value)
+            topic = param if param.startswith("/") else str(self.get_parameter(param).value)
             self.create_subscription(
                 msg_class,
                 topic,
@@ -394,6 +396,12 @@ class MissionNode(Node):
                 streams,
                 raw=True,
             )
+        # The cell's static frames (every /tf_static publisher's latched message), for the record.
+        self._static_frames = StaticFrames()
+        static_qos = QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self.create_subscription(TFMessage, StaticFrames.TOPIC, self._static_frames.add, static_qos)
         self._server = ActionServer(
             self,
             CollectSample,
@@ -589,7 +597,11 @@ class MissionNode(Node):
         except PlannerError as err:
             return self._fail(goal_handle, MissionCode.RECORD_FAILED, str(err), mission_id)
         recorder = MissionRecorder(
-            writer, goal.threshold_volume, self._record_options(), node=self.get_fully_qualified_name()
+            writer,
+            goal.threshold_volume,
+            self._record_options(),
+            node=self.get_fully_qualified_name(),
+            static_frames=self._static_frames,
         )
         self._recorder = recorder
 

@@ -23,8 +23,10 @@ unless said):
   the ``executing`` stage to the next one or the outcome) on the arm's topics the node
   subscribes to, under their own names and bytes: the executed tool pose
   (``/cartesian_compliance_controller/current_pose``), the wrench
-  (``/force_torque_sensor_broadcaster/wrench``) and ``/joint_states``; at most
-  ``max_stream_messages`` per attempt (the rest are counted in ``dropped``).
+  (``/force_torque_sensor_broadcaster/wrench``), ``/joint_states`` and ``/tf``; at most
+  ``max_stream_messages`` per attempt (the rest are counted in ``dropped``); and, first, the
+  cell's frames as last received on ``/tf_static`` (:class:`StaticFrames`: every static
+  publisher's edges, one TFMessage), so each attempt replays with the whole tf tree.
 
 Log times are the wall clock (ns) when the recorder got each message; header stamps are the
 messages' own (an observation's: its colour image's).
@@ -51,6 +53,7 @@ from scoop_planner.conversions import (
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import Decision, MissionResult
 from scoop_planner.mission_record import MissionRecordWriter, ViewMessage, codec
+from tf2_msgs.msg import TFMessage
 
 NODE = "/scoop_mission"  # the mission node's name: its view topics are under it
 OBSERVATION_KEYS = {  # observation_messages key -> topic under the node
@@ -113,6 +116,28 @@ def result_metadata(result: MissionResult) -> dict[str, str]:
     }
 
 
+class StaticFrames:
+    """The static tf tree as the ``/tf_static`` messages so far give it: each static publisher
+    sends all of its edges in one latched message, so the tree is their union, a later edge of
+    the same child replacing an earlier one. Thread-safe."""
+
+    TOPIC = "/tf_static"
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._edges: dict[str, Any] = {}  # child_frame_id -> geometry_msgs/TransformStamped
+
+    def add(self, msg: TFMessage) -> None:
+        """Merge one received /tf_static message."""
+        with self._lock:
+            self._edges.update({t.child_frame_id: t for t in msg.transforms})
+
+    def message(self) -> TFMessage | None:
+        """Every static edge in one TFMessage (None before any arrived)."""
+        with self._lock:
+            return TFMessage(transforms=list(self._edges.values())) if self._edges else None
+
+
 class MissionRecorder:
     """Collects each attempt's views and appends them with its outcome (thread-safe: the stream
     calls come from the node's executor threads).
@@ -123,6 +148,7 @@ class MissionRecorder:
         options: what to record.
         node: the mission node's full name; its view topics are under it.
         clock: wall clock, ns (log times and the stamps of the decision's messages).
+        static_frames: the node's /tf_static tree, recorded at the start of each scoop.
     """
 
     def __init__(
@@ -132,12 +158,14 @@ class MissionRecorder:
         options: RecordOptions | None = None,
         node: str = NODE,
         clock: Callable[[], int] = time.time_ns,
+        static_frames: StaticFrames | None = None,
     ) -> None:
         self.writer = writer
         self.threshold_volume = float(threshold_volume)
         self.options = options or RecordOptions()
         self.node = node.rstrip("/")
         self.clock = clock
+        self.static_frames = static_frames
         self.dropped = 0  # stream messages over max_stream_messages, this attempt
         self._lock = threading.Lock()
         self._attempt = 0
@@ -181,8 +209,12 @@ class MissionRecorder:
 
     def stage(self, stage: str) -> None:
         """The mission's current stage: the execution streams are kept during ``executing``."""
+        streaming = stage == EXECUTING_STAGE and self.options.execution
+        static = self.static_frames.message() if streaming and self.static_frames is not None else None
         with self._lock:
-            self._streaming = stage == EXECUTING_STAGE and self.options.execution
+            if static is not None and not self._streaming:  # the scoop starts: the tree first
+                self._views.append(self._encode(StaticFrames.TOPIC, static, self.clock()))
+            self._streaming = streaming
 
     def stream(self, topic: str, msg_class: type, data: bytes) -> None:
         """A message received on an arm topic (CDR bytes, as a raw subscription gives them):

@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TransformStamped, WrenchStamped
 
 from scoop_msgs.msg import ScoopOutcome
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import Decision
 from scoop_planner.mission_record import MissionRecordWriter, codec, read_record, record_path
-from scoop_planner.mission_recorder import MissionRecorder, RecordOptions
+from scoop_planner.mission_recorder import MissionRecorder, RecordOptions, StaticFrames
+from tf2_msgs.msg import TFMessage
 
 WRENCH = "/force_torque_sensor_broadcaster/wrench"
 ONLY_THE_ARM = RecordOptions(observation=False, posterior=False, markers=False, trajectory=False)
@@ -52,6 +53,43 @@ def test_the_arm_topics_count_only_while_the_scoop_executes_and_up_to_the_cap(tm
     rec = read_record(path, "s1")
     assert [v.decode().wrench.force.z for v in rec.views[1]] == [0.0, 1.0, 2.0]
     assert 2 not in rec.views and [o.attempt for o in rec.outcomes] == [1, 2]
+
+
+def edge(parent, child, x=0.0):
+    t = TransformStamped(child_frame_id=child)
+    t.header.frame_id, t.transform.translation.x, t.transform.rotation.w = parent, float(x), 1.0
+    return t
+
+
+def test_each_scoop_starts_with_the_static_tree_of_every_publisher_then_streams_tf(tmp_path):
+    path = record_path(tmp_path, "s1")
+    frames = StaticFrames()
+    recorder = MissionRecorder(
+        MissionRecordWriter(path, {"mission_id": "s1"}), 1e-4, ONLY_THE_ARM, static_frames=frames
+    )
+    recorder.decided(decision(1))
+    recorder.stage("executing")  # nothing on /tf_static yet: no tree to record
+    recorder.stage("measuring")
+    recorder.record(outcome(1), None)
+    frames.add(TFMessage(transforms=[edge("base_link", "tray"), edge("tray", "camera", 0.9)]))
+    frames.add(TFMessage(transforms=[edge("tray", "camera", 0.91)]))  # a calibration's own publisher
+    recorder.decided(decision(2))
+    recorder.stage("executing")
+    recorder.stage("executing")  # the same stage again is the same scoop: the tree once
+    tf = TFMessage(transforms=[edge("base_link", "tool0", 0.3)])
+    recorder.stream("/tf", TFMessage, codec(TFMessage).encode(tf))
+    recorder.stage("measuring")
+    recorder.record(outcome(2), None)
+    recorder.close()
+    rec = read_record(path, "s1")
+    assert 1 not in rec.views
+    static, streamed = rec.views[2]
+    assert (static.topic, streamed.topic) == ("/tf_static", "/tf")
+    tree = {
+        t.child_frame_id: (t.header.frame_id, t.transform.translation.x) for t in static.decode().transforms
+    }
+    assert tree == {"tray": ("base_link", 0.0), "camera": ("tray", 0.91)}
+    assert streamed.decode().transforms[0].child_frame_id == "tool0"
 
 
 def test_switched_off_groups_are_not_recorded_and_bad_formats_are_refused(tmp_path):
