@@ -3,7 +3,9 @@
 Converts tray starts (x, y, yaw) of an observation (by id from the cache of
 ``/scoop_capture/observation``, or sent inline) into yaw-aligned RGB-D patches with
 ``patches.extract_patches`` and returns them flat (N x C x H x W) with the surface height
-at each start. Patch size parameters ``patch.*`` are in source-image pixels.
+at each start. Patch size parameters ``patch.*`` are in source-image pixels of the reference
+camera (fx 460 px at 0.9 m), scaled to each observation's camera (``patch.scale_to_camera``,
+``PatchSpec.for_camera``) so a patch covers the same tray area at any resolution or lens.
 """
 
 from __future__ import annotations
@@ -60,6 +62,14 @@ PARAMETERS = (
     ),
     Param("patch.out_px", "int", _PATCH.out_px, "output patch side, px", range=(1, 128)),
     Param(
+        "patch.scale_to_camera",
+        "bool",
+        True,
+        "scale the patch.*_px sizes (given for the reference camera: fx 460 px at 0.9 m) by the "
+        "observation camera's pixels per metre on the tray, so a patch covers the tray area the "
+        "model was trained on at any resolution or lens",
+    ),
+    Param(
         "patch.surface_window_px",
         "int",
         _PATCH.surface_window_px,
@@ -107,6 +117,7 @@ class PatchNode(Node):
                 "patch.back_px",
                 "patch.out_px",
                 "patch.surface_window_px",
+                "patch.scale_to_camera",
                 "height_map.resolution",
             )
         }
@@ -121,7 +132,7 @@ class PatchNode(Node):
                 surface_window_px=p["patch.surface_window_px"],
             )
             grid = GridSpec(-size[0] / 2, size[0] / 2, -size[1] / 2, size[1] / 2, p["height_map.resolution"])
-            self._extractor = PatchExtractor(spec, grid, size)
+            self._extractor = PatchExtractor(spec, grid, size, scale_to_camera=p["patch.scale_to_camera"])
             self._extractor_key = key
         return self._extractor
 

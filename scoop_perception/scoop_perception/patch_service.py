@@ -69,12 +69,24 @@ class PatchExtractor:
         grid: GridSpec | None = None,
         tray_size: tuple[float, float, float] = cell.TRAY_SIZE,
         height_maps_kept: int = 8,
+        scale_to_camera: bool = False,
     ) -> None:
         self.spec = spec or PatchSpec()
+        self.scale_to_camera = scale_to_camera
         self.grid = grid or GridSpec()
         self.tray_size = tray_size
         self._height_maps: OrderedDict[str, HeightMap] = OrderedDict()
         self._kept = height_maps_kept
+
+    def spec_for(self, observation: Observation) -> PatchSpec:
+        """The patch spec for this observation's camera: the same tray footprint as at the
+        reference camera (``PatchSpec.for_camera`` with fx and the camera's height above the
+        tray floor), or ``self.spec`` as it is when ``scale_to_camera`` is off (the default of
+        in-process use: the databases' patches are cut in the recorded image's pixels, as the
+        published dataset, which carries no intrinsics, requires; /scoop_patches turns it on)."""
+        if not self.scale_to_camera:
+            return self.spec
+        return self.spec.for_camera(float(observation.K[0, 0]), float(observation.T_tray_camera[2, 3]))
 
     def height_map(self, observation: Observation) -> HeightMap:
         """The tray height map of an observation (computed once per id)."""
@@ -113,8 +125,9 @@ class PatchExtractor:
         if np.any(depth <= 0):
             raise OutsideError("a start lies behind the camera")
         yaw_image = yaw_tray_to_image(yaw, observation.T_tray_camera, observation.K, xyz)
+        spec = self.spec_for(observation)
         if packed:
-            pair = extract_packed_patches(observation.rgb, observation.depth, uv, yaw_image, self.spec)
+            pair = extract_packed_patches(observation.rgb, observation.depth, uv, yaw_image, spec)
             return PatchResult(None, z, uv, yaw_image, packed=pair)
-        patches = extract_patches(observation.rgb, observation.depth, uv, yaw_image, self.spec)
+        patches = extract_patches(observation.rgb, observation.depth, uv, yaw_image, spec)
         return PatchResult(patches=patches, surface_z=z, pixel_xy=uv, yaw_image=yaw_image)

@@ -54,6 +54,11 @@ from scoop_perception.errors import InvalidDepthError, InvalidImageError, Invali
 from scoop_perception.tray_geometry import fill_nearest, valid_depth_mask
 
 _MAX_MAP_SIDE = 32000
+# The camera PatchSpec's pixel sizes refer to: the simulated cell camera every database is
+# collected with (cell.yaml camera.fx, T_tray_camera z; a test keeps them equal). A patch of
+# 64 px there covers 0.125 m of the tray floor.
+REFERENCE_FX_PX = 460.0
+REFERENCE_DISTANCE_M = 0.9
 _COLOUR_SCALE = np.float32(1.0 / 255.0)  # extraction and unpacking share it: bit-exact round trips
 
 
@@ -62,8 +67,9 @@ class PatchSpec:
     """Size and resolution of a patch, in source-image pixels.
 
     Attributes:
-        extent_px: length along the drag direction, source px (64 px ~ 0.12 m on the
-            terrain for the cell's 640x480 camera at 0.9 m).
+        extent_px: length along the drag direction, source px of the reference camera (64 px
+            ~ 0.125 m on the tray floor for the cell's 640x480 camera, fx 460, at 0.9 m;
+            :meth:`for_camera` scales the sizes to another camera).
         width_px: width across the drag direction, source px.
         back_px: how far behind the start pixel the patch begins, source px.
         out_px: output patch side, px (the patch is out_px x out_px).
@@ -79,6 +85,30 @@ class PatchSpec:
     min_valid_fraction: float = 0.05
 
     channels = 4
+
+    def for_camera(self, fx: float, distance_m: float) -> PatchSpec:
+        """This spec for a camera of focal length ``fx`` (px) at ``distance_m`` above the tray
+        floor, so a patch covers the same tray area as at the reference camera
+        (REFERENCE_FX_PX at REFERENCE_DISTANCE_M): source-pixel sizes scaled by the ratio of
+        pixels per metre; out_px unchanged. The reference camera gets this very spec.
+
+        Raises:
+            InvalidInputError: fx or distance not positive and finite.
+        """
+        if not (np.isfinite(fx) and np.isfinite(distance_m) and fx > 0 and distance_m > 0):
+            raise InvalidInputError(f"camera fx and distance must be > 0; got {fx}, {distance_m}")
+        scale = (float(fx) * REFERENCE_DISTANCE_M) / (REFERENCE_FX_PX * float(distance_m))
+        if scale == 1.0:
+            return self
+        window = max(1, round(self.surface_window_px * scale) | 1)  # odd: centred on the start
+        return PatchSpec(
+            extent_px=self.extent_px * scale,
+            width_px=self.width_px * scale,
+            back_px=self.back_px * scale,
+            out_px=self.out_px,
+            surface_window_px=min(window, 63),
+            min_valid_fraction=self.min_valid_fraction,
+        )
 
     def __post_init__(self) -> None:
         if not (self.extent_px > 0 and self.width_px > 0 and np.isfinite(self.extent_px + self.width_px)):

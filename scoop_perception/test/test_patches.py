@@ -184,3 +184,54 @@ def test_packed_patches_are_the_float32_patches_bit_for_bit_and_packing_refuses_
         pack_patches(off_levels)
     with pytest.raises(InvalidInputError, match="depth must be"):
         unpack_patches(colour, rel[:-1])
+
+
+def test_the_reference_camera_is_the_cells_and_gets_the_spec_unchanged() -> None:
+    from scoop_perception import cell
+    from scoop_perception.patches import REFERENCE_DISTANCE_M, REFERENCE_FX_PX
+
+    assert REFERENCE_FX_PX == cell.K_cell()[0, 0]
+    assert REFERENCE_DISTANCE_M == cell.T_tray_camera_cell()[2, 3]
+    spec = PatchSpec()
+    assert spec.for_camera(REFERENCE_FX_PX, REFERENCE_DISTANCE_M) is spec  # the databases' patches
+    wide = spec.for_camera(2 * REFERENCE_FX_PX, REFERENCE_DISTANCE_M)
+    assert (wide.extent_px, wide.width_px, wide.back_px, wide.out_px) == (128.0, 128.0, 16.0, 32)
+    assert wide.surface_window_px % 2 == 1 and wide.surface_window_px > spec.surface_window_px
+    far = spec.for_camera(REFERENCE_FX_PX, 2 * REFERENCE_DISTANCE_M)
+    assert far.extent_px == 32.0  # twice as far: half the pixels for the same tray area
+    with pytest.raises(InvalidInputError, match="must be > 0"):
+        spec.for_camera(0.0, 0.9)
+
+
+def test_patches_cover_the_same_tray_area_at_two_camera_resolutions() -> None:
+    from scoop_perception import cell
+    from scoop_perception.observation import Observation
+    from scoop_perception.patch_service import PatchExtractor
+    from scoop_perception.synthetic_scene import heightfield_points, render
+    from scoop_perception.tray_geometry import GridSpec
+
+    grid = GridSpec(-0.45, 0.45, -0.3, 0.3, 0.0008)  # finer than a pixel of either camera
+    x, y = grid.cell_centres()
+    heights = 0.05 + 0.02 * np.sin(2 * np.pi * x / 0.15) * np.cos(2 * np.pi * y / 0.1)
+    colours = np.stack(
+        [120 + 80 * np.sin(2 * np.pi * x / 0.08), 120 + 80 * np.cos(2 * np.pi * y / 0.06), 120 + 0 * x], -1
+    ).astype(np.uint8)
+    cloud = heightfield_points(heights, grid, np.eye(4), colours)
+    K1 = cell.K_cell()
+    K2 = K1.copy()
+    K2[:2] *= 2.0  # the same lens at twice the resolution
+    views = {}
+    for name, K, (w, h) in (("640", K1, (640, 480)), ("1280", K2, (1280, 960))):
+        rgb, depth = render(cloud, K=K, width=w, height=h, floor_z=0.0)
+        views[name] = Observation(name, 0.0, "cam", rgb, depth, K, cell.T_tray_camera_cell())
+    rng = np.random.default_rng(1)
+    xs, ys, yaws = rng.uniform(-0.3, 0.3, 40), rng.uniform(-0.18, 0.18, 40), rng.uniform(-np.pi, np.pi, 40)
+    scaled = PatchExtractor(scale_to_camera=True)  # as /scoop_patches extracts them
+    low = scaled.extract(views["640"], xs, ys, yaws).patches
+    high = scaled.extract(views["1280"], xs, ys, yaws).patches
+    unscaled = PatchExtractor().extract(views["1280"], xs, ys, yaws).patches
+    same = np.abs(high - low).mean(axis=(0, 2, 3))  # per channel
+    other = np.abs(unscaled - low).mean(axis=(0, 2, 3))
+    assert np.all(same[:3] < 0.02) and same[3] < 0.001, same  # colour levels, depth m
+    varying = [0, 1, 3]  # red, green and depth vary over the tray (blue is constant)
+    assert np.all(same[varying] < 0.25 * other[varying]), (same, other)  # fixed px: half the area
