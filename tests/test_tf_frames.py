@@ -1,6 +1,6 @@
 """The cell's /tf tree (scoop_description.tf_tree) agrees with the planner's kinematics and the
-simulator's scene: scoop_tip from the tree is where the planner's IK puts it and where MuJoCo
-has the scoop's site, and the camera is where the simulator renders from."""
+simulator's scene: scoop_tip from the tree (and from the shipped URDF) is where the planner's IK
+puts it and where MuJoCo has the scoop's site, and the camera is where the simulator renders from."""
 
 from __future__ import annotations
 
@@ -18,10 +18,12 @@ from scoop_description.tf_tree import (
     static_transforms,
 )
 from scoop_description.transforms import matrix_from_pose
+from scoop_description.urdf import cell_urdf, link_transform
 from scoop_planner.ur5e_kinematics import UR5eKinematics
 from scoop_sim.scene import build_model
 
 EDGES = static_transforms(CELL)
+URDF = cell_urdf()
 
 
 def test_scoop_tip_from_the_tree_is_the_planners_forward_kinematics_and_inverts_its_ik():
@@ -46,6 +48,9 @@ def test_the_trees_tray_frame_is_the_simulators_world():
         T_tip = np.eye(4)
         T_tip[:3, :3], T_tip[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
         np.testing.assert_allclose(lookup(EDGES + arm_transforms(q), TRAY, SCOOP_TIP), T_tip, atol=1e-6)
+        # the shipped URDF (scoop_description/urdf) puts scoop_tip there too
+        T_tray_tip = np.linalg.inv(link_transform(URDF, q, TRAY)) @ link_transform(URDF, q, SCOOP_TIP)
+        np.testing.assert_allclose(T_tray_tip, T_tip, atol=1e-6)
     # MuJoCo's camera looks along its -z with y up; the optical frame along +z with y down
     mujoco.mj_camlight(m, d)  # camera poses are not part of mj_kinematics
     c = m.camera("overhead").id
