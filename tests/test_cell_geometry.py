@@ -68,6 +68,11 @@ def test_planner_defaults_are_the_description():
     )
 
 
+# Files generated from the one source and kept equal to their generator's output by a test
+# (scoop_description/test/test_urdf.py): outputs of it, not second sources.
+GENERATED = {"scoop_description/urdf/scoop_cell.urdf"}
+
+
 def test_the_dh_numbers_appear_in_one_source_file():
     """The UR5e's DH lengths (d1, a2, a3, d4, d5, d6) are written only in ur5e.yaml."""
     numbers = [f"{v:g}" for v in (UR5E.dh_d[0], UR5E.dh_a[1], UR5E.dh_a[2], *UR5E.dh_d[3:])]
@@ -77,6 +82,8 @@ def test_the_dh_numbers_appear_in_one_source_file():
         if path.suffix not in {".py", ".yaml", ".xml", ".urdf", ".xacro", ".json"} or not path.is_file():
             continue
         if {"build", "install", "log", "results", "models"} & set(path.relative_to(ROOT).parts):
+            continue
+        if str(path.relative_to(ROOT)) in GENERATED:
             continue
         if pattern.search(path.read_text(errors="replace")):
             found.add(str(path.relative_to(ROOT)))
