@@ -28,6 +28,7 @@ import numpy as np
 from scoop_description.kinematics import T_BASELINK_BASE, dh_transform
 from scoop_description.loader import CELL, UR5E, CellDescription, UR5eDescription
 from scoop_description.tf_tree import CAMERA_FRAME, SCOOP_TIP, TOOL0, TRAY, UR_BASE, static_transforms
+from scoop_description.transforms import matrix_from_pose, rot_z, transform
 
 __all__ = ["cell_urdf", "link_transform", "rpy_from_matrix", "tool_joint_xml"]
 
@@ -36,7 +37,10 @@ SCOOP_BOX = ((-0.12, -0.04, 0.0), (0.0, 0.04, 0.04))  # m, in scoop_tip (the col
 
 
 def rpy_from_matrix(T: np.ndarray) -> tuple[float, float, float]:
-    """URDF roll, pitch, yaw (rad; R = Rz(yaw) Ry(pitch) Rx(roll)) of a (4, 4) or (3, 3) matrix."""
+    """URDF roll, pitch, yaw (rad; R = Rz(yaw) Ry(pitch) Rx(roll)) of a (4, 4) or (3, 3) matrix.
+
+    The angles of ``transforms.pose_from_matrix``, without its warning at gimbal lock, which the
+    cell's own tool joint (pitch -pi/2) hits: there the whole turn about z goes into yaw."""
     R = np.asarray(T, dtype=float)[:3, :3]
     cos_pitch = math.hypot(R[0, 0], R[1, 0])
     pitch = math.atan2(-R[2, 0], cos_pitch)  # atan2, not asin: exact near pitch = +-pi/2
@@ -68,7 +72,7 @@ def _fixed(robot: ET.Element, name: str, parent: str, child: str, T: np.ndarray)
 def _box(link: ET.Element, lo: tuple[float, ...], hi: tuple[float, ...], rgba: str) -> None:
     visual = ET.SubElement(link, "visual")
     centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
-    _origin(visual, np.block([[np.eye(3), centre[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]))
+    _origin(visual, transform(np.eye(3), centre))
     geometry = ET.SubElement(visual, "geometry")
     ET.SubElement(geometry, "box", size=" ".join(f"{v:.6g}" for v in np.asarray(hi) - np.asarray(lo)))
     material = ET.SubElement(visual, "material", name=f"{link.get('name')}_{len(link)}")
@@ -155,32 +159,12 @@ def link_transform(
     T = np.eye(4)
     for joint in reversed(chain):
         o = joint.find("origin")
-        xyz = [float(v) for v in o.get("xyz").split()]
-        roll, pitch, yaw = (float(v) for v in o.get("rpy").split())
-        R = _rz(yaw) @ _ry(pitch) @ _rx(roll)
-        T = T @ np.block([[R, np.array(xyz)[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+        T = T @ matrix_from_pose([float(v) for v in (*o.get("xyz").split(), *o.get("rpy").split())])
         if joint.get("type") == "revolute":
             if joint.find("axis").get("xyz") != "0 0 1" or joint.get("name") not in angles:
                 raise ValueError(f"joint {joint.get('name')}: expected one of {joint_names} about 0 0 1")
-            turn = np.eye(4)
-            turn[:3, :3] = _rz(angles[joint.get("name")])
-            T = T @ turn
+            T = T @ transform(rot_z(angles[joint.get("name")]), np.zeros(3))
     return T
-
-
-def _rx(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def tool_joint_xml(cell: CellDescription = CELL) -> str:
