@@ -7,7 +7,7 @@ import numpy as np
 from scoop_model.scoring import ScoreRequest, ScoreResult, ScoreStatus, ScoringError, patches_from_flat
 from scoop_msgs.srv import ScoreActions
 from scoop_perception.errors import InvalidInputError
-from scoop_perception.patches import pack_patches, unpack_patches
+from scoop_perception.patches import pack_patches, packed_from_flat, unpack_patches
 
 
 def _array(values, dtype) -> np.ndarray:
@@ -27,17 +27,8 @@ def _patches(msg: ScoreActions.Request, c: int, h: int, w: int) -> np.ndarray:
         raise ScoringError(
             ScoreStatus.INVALID_REQUEST, f"packed patches have 4 channels of H x W > 0; got {c} x {h} x {w}"
         )
-    rgb = np.frombuffer(memoryview(msg.patch_rgb), dtype=np.uint8)
-    depth = _array(msg.patch_depth, np.float32)
-    if rgb.size % (3 * h * w) or depth.size != rgb.size // 3:
-        raise ScoringError(
-            ScoreStatus.INVALID_REQUEST,
-            f"patch_rgb has {rgb.size} values and patch_depth {depth.size}: expected P x 3 x {h} x {w} "
-            f"and P x 1 x {h} x {w}",
-        )
-    p = rgb.size // (3 * h * w)
     try:
-        return unpack_patches(rgb.reshape(p, 3, h, w), depth.reshape(p, 1, h, w))
+        return unpack_patches(*packed_from_flat(msg.patch_rgb, msg.patch_depth, h, w))
     except InvalidInputError as err:
         raise ScoringError(ScoreStatus.INVALID_REQUEST, f"packed patches: {err}") from err
 

@@ -35,7 +35,8 @@ Public API (stable; scoop_model imports it)
   source (u, v) of every output pixel.
 - ``pack_patches(patches) -> (uint8 (N, 3, H, W), float32 (N, 1, H, W))`` and
   ``unpack_patches(rgb, depth) -> float32 (N, 4, H, W)``: the compact form the graph sends
-  (colour as its uint8 levels: 2.3x fewer bytes), exact both ways for extracted patches.
+  (colour as its uint8 levels: 2.3x fewer bytes), exact both ways for extracted patches;
+  ``packed_from_flat(rgb, depth, height, width)`` reads them from a message's flat fields.
 - ``pack_patches(patches) -> (uint8 (N, 3, H, W), float32 (N, 1, H, W))`` and
   ``unpack_patches(rgb, depth) -> float32 (N, 4, H, W)``: the compact form the graph sends
   (colour as its uint8 levels, 2.3x fewer bytes), exact both ways for extracted patches.
@@ -338,6 +339,27 @@ def pack_patches(patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ):
         raise InvalidInputError("patch colour is not on the 1/255 levels of an extracted patch")
     return levels.astype(np.uint8), np.ascontiguousarray(p[:, 3:4])
+
+
+def packed_from_flat(
+    rgb: bytes | np.ndarray, depth, height: int, width: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Packed patches from the flat fields of a message: ``rgb`` P*3*H*W uint8 levels (bytes or
+    array) and ``depth`` P*H*W float32 -> (uint8 (P, 3, H, W), float32 (P, 1, H, W)).
+
+    Raises:
+        InvalidInputError: H x W empty, or sizes that are not P x 3 x H x W and P x 1 x H x W.
+    """
+    h, w = int(height), int(width)
+    levels = np.frombuffer(memoryview(rgb), dtype=np.uint8) if len(rgb) else np.zeros(0, np.uint8)
+    metres = np.asarray(depth, dtype=np.float32).reshape(-1)
+    if h * w <= 0 or levels.size % (3 * h * w) or metres.size != levels.size // 3:
+        raise InvalidInputError(
+            f"patch_rgb has {levels.size} values and patch_depth {metres.size}: expected P x 3 x {h} x {w} "
+            f"and P x 1 x {h} x {w}"
+        )
+    p = levels.size // (3 * h * w)
+    return levels.reshape(p, 3, h, w), metres.reshape(p, 1, h, w)
 
 
 def unpack_patches(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from scoop_perception.conversions import (
     seconds_to_stamp,
 )
 from scoop_perception.observation import Observation
-from scoop_perception.patches import unpack_patches
+from scoop_perception.patches import packed_from_flat, unpack_patches
 from scoop_planner.errors import PlannerError
 from scoop_planner.mission import STAGES, Action, Attempt, Decision, OutcomeCode
 from scoop_planner.views import colour_map, posterior_maps, ramp, scoop_arrow, top_candidates
@@ -156,17 +156,11 @@ def packed_patches_from_response(res) -> tuple[np.ndarray, tuple[np.ndarray, np.
     """(N, 4, H, W) float32 patches and the packed pair (uint8 (N, 3, H, W), float32 (N, 1, H, W))
     of an ExtractPatches response to a ``packed`` request."""
     n, h, w = int(res.count), int(res.height), int(res.width)
-    rgb = (
-        np.frombuffer(memoryview(res.patch_rgb), dtype=np.uint8)
-        if len(res.patch_rgb)
-        else np.zeros(0, np.uint8)
-    )
-    depth = patches_from_response(n, 1, h, w, res.patch_depth)
-    if int(res.channels) != 4 or rgb.size != n * 3 * h * w:
-        raise PlannerError(
-            f"the patch extractor sent {rgb.size} colour levels for {n} x {res.channels} x {h} x {w} packed patches"
-        )
-    rgb = rgb.reshape(n, 3, h, w)
+    if int(res.channels) != 4:
+        raise PlannerError(f"the patch extractor sent packed patches of {res.channels} channels, not 4")
+    rgb, depth = packed_from_flat(res.patch_rgb, res.patch_depth, h, w)  # InvalidInputError: sizes
+    if len(rgb) != n:
+        raise PlannerError(f"the patch extractor sent {len(rgb)} packed patches for count {n}")
     return unpack_patches(rgb, depth), (rgb, depth)
 
 
