@@ -34,7 +34,7 @@ import yaml
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import MAX_DOMAIN_ID
 from scoop_experiments.bench_graph import one_node_graph
-from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH, full_grid_score_request
+from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH, full_grid_score_request, summary
 from scoop_model.cli_args import float_in, int_in
 from scoop_model.conversions import request_to_msg
 from scoop_msgs.srv import ScoreActions
@@ -43,10 +43,6 @@ from scoop_planner.mission_record import read_record
 
 ROUND_TRIP_TARGET_S = 0.25
 OVERHEAD_TARGET_S = 1.0
-
-
-def _spread(values: list[float]) -> str:
-    return f"median {statistics.median(values):.3f} s (min {min(values):.3f}, max {max(values):.3f})"
 
 
 def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
@@ -88,7 +84,7 @@ def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
         f"ScoreActions round trip, full grid ({N_PATCHES} patches, {N_PATCHES * PER_PATCH} candidates), {rounds} rounds:"
     )
     for kind, values in times.items():
-        print(f"  {kind:8s} {sizes[kind]:5.1f} MB of patches: {_spread(values)}")
+        print(f"  {kind:8s} {sizes[kind]:5.1f} MB of patches: {summary(values, 3)}")
     ratio = statistics.median(times["float32"]) / statistics.median(times["packed"])
     best = statistics.median(times["packed"])
     verdict = "meets" if best <= ROUND_TRIP_TARGET_S else "misses"
@@ -138,7 +134,7 @@ def print_stage_table(label: str, rows: list[dict[str, float]]) -> float:
     print("  " + " ".join(f"{s:>8}" for s in STAGES))
     print("  " + " ".join(f"{medians[s]:8.3f}" if s in medians else f"{'-':>8}" for s in STAGES))
     values = [overhead(r) for r in rows]
-    print(f"  overhead outside arm motion ({', '.join(MOTION_STAGES)}): {_spread(values)}")
+    print(f"  overhead outside arm motion ({', '.join(MOTION_STAGES)}): {summary(values, 3)}")
     return statistics.median(values)
 
 

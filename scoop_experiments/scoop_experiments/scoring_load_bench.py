@@ -66,10 +66,12 @@ def full_grid_request(seed: int):
     return request_to_msg(full_grid_score_request(seed))
 
 
-def summary(values: list[float]) -> str:
+def summary(values: list[float], digits: int = 2) -> str:
+    """``min X s, median Y s, max Z s`` of latencies (s), ``digits`` decimals; ``-`` when empty."""
     if not values:
         return "-"
-    return f"min {min(values):.2f} s, median {statistics.median(values):.2f} s, max {max(values):.2f} s"
+    lo, mid, hi = min(values), statistics.median(values), max(values)
+    return f"min {lo:.{digits}f} s, median {mid:.{digits}f} s, max {hi:.{digits}f} s"
 
 
 def main(argv: list[str] | None = None) -> int:
