@@ -80,11 +80,15 @@ def wait_mid_scoop(log) -> None:
 
 
 def alive(pid: int) -> bool:
+    """Whether ``pid`` still runs: an exited process that its parent has not reaped yet (a
+    zombie, state Z) has exited, though ``kill(pid, 0)`` still reaches it."""
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+        with open(f"/proc/{pid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+    except (ProcessLookupError, FileNotFoundError):
         return False
-    return True
+    return state not in ("Z", "X")
 
 
 def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_path, ros_domain_id):

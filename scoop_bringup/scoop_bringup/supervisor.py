@@ -178,16 +178,16 @@ class Supervisor:
             return self._poll()
 
     def _poll(self) -> list[NodeProcess]:
-        exited = []
-        for proc in list(self.processes.values()):
-            if not proc.reported and proc.popen.poll() is not None:
-                proc.reported = True
-                if proc.reader is not None:
-                    proc.reader.join(timeout=2.0)
-                code = proc.popen.returncode
-                how = f"signal {-code}" if code < 0 else f"code {code}"
-                self.log(f"[launch] {proc.label} (pid {proc.pid}) exited with {how}")
-                exited.append(proc)
+        # Reap every exited node first, then drain their logs: a slow log pipe of one node must
+        # not leave the others as zombies (a zombie still answers kill(pid, 0)).
+        exited = [p for p in list(self.processes.values()) if not p.reported and p.popen.poll() is not None]
+        for proc in exited:
+            proc.reported = True
+            if proc.reader is not None:
+                proc.reader.join(timeout=2.0)
+            code = proc.popen.returncode
+            how = f"signal {-code}" if code < 0 else f"code {code}"
+            self.log(f"[launch] {proc.label} (pid {proc.pid}) exited with {how}")
         return exited
 
     def spin(self, stop_event: threading.Event | None = None, period: float = 0.2) -> int:
