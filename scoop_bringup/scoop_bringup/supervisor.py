@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from scoop_bringup.graph_spec import NodeSpec, command_line, inline_parameter_file
 
 DEFAULT_DOMAIN_ID = 42
+LOG_DRAIN_S = 2.0  # s a node's last log lines may take to arrive after it exits
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID whose Fast DDS ports are valid (default port mapping)
 
 
@@ -89,6 +90,7 @@ class NodeProcess:
     lines: collections.deque = field(default_factory=lambda: collections.deque(maxlen=2000))
     reader: threading.Thread | None = None
     reported: bool = False
+    exited_at: float | None = None  # monotonic time its exit was reaped
 
     @property
     def label(self) -> str:
@@ -172,22 +174,36 @@ class Supervisor:
         proc.popen.stdout.close()
 
     # -- watching ---------------------------------------------------------------------------------
-    def poll(self) -> list[NodeProcess]:
-        """Report nodes that exited since the last call; returns them."""
-        with self._lock:
-            return self._poll()
+    def poll(self, wait_logs: bool = True) -> list[NodeProcess]:
+        """Report nodes that exited since the last call; returns them.
 
-    def _poll(self) -> list[NodeProcess]:
-        # Reap every exited node first, then drain their logs: a slow log pipe of one node must
-        # not leave the others as zombies (a zombie still answers kill(pid, 0)).
-        exited = [p for p in list(self.processes.values()) if not p.reported and p.popen.poll() is not None]
-        for proc in exited:
-            proc.reported = True
+        Every exited node is reaped at once (a zombie still answers ``kill(pid, 0)``). A node is
+        reported after its last log lines: with ``wait_logs`` this call waits up to
+        ``LOG_DRAIN_S`` for them; without, a node whose log pipe is still open (a child of it
+        holds the pipe) is reported by a later call, at most ``LOG_DRAIN_S`` after its exit.
+        """
+        with self._lock:
+            return self._poll(wait_logs)
+
+    def _poll(self, wait_logs: bool) -> list[NodeProcess]:
+        now = time.monotonic()
+        for proc in self.processes.values():
+            if proc.exited_at is None and proc.popen.poll() is not None:
+                proc.exited_at = now
+        exited = []
+        for proc in list(self.processes.values()):
+            if proc.reported or proc.exited_at is None:
+                continue
             if proc.reader is not None:
-                proc.reader.join(timeout=2.0)
+                if wait_logs:
+                    proc.reader.join(timeout=max(0.0, proc.exited_at + LOG_DRAIN_S - time.monotonic()))
+                elif proc.reader.is_alive() and now - proc.exited_at < LOG_DRAIN_S:
+                    continue
+            proc.reported = True
             code = proc.popen.returncode
             how = f"signal {-code}" if code < 0 else f"code {code}"
             self.log(f"[launch] {proc.label} (pid {proc.pid}) exited with {how}")
+            exited.append(proc)
         return exited
 
     def spin(self, stop_event: threading.Event | None = None, period: float = 0.2) -> int:
@@ -197,7 +213,7 @@ class Supervisor:
         """
         failed = False
         while (stop_event is None or not stop_event.is_set()) and not self._stopping.is_set():
-            for proc in self.poll():
+            for proc in self.poll(wait_logs=False):
                 if proc.popen.returncode not in (0, -signal.SIGINT):
                     failed = True
                 if self._schedule_respawn(proc):
@@ -208,6 +224,8 @@ class Supervisor:
                     return 1
             self._respawn_due()
             if not self._respawn_at and all(not p.alive() for p in self.processes.values()):
+                for proc in self.poll():  # the ones whose last log lines were still on their way
+                    failed = failed or proc.popen.returncode not in (0, -signal.SIGINT)
                 self.log("[launch] every node has exited")
                 return 1 if failed else 0
             time.sleep(period)

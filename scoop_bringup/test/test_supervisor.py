@@ -164,3 +164,43 @@ def test_a_respawning_node_is_restarted_until_max_restarts(tmp_path, ros_domain_
     finally:
         sup.stop()
     assert not sup.processes["phoenix"].alive()
+
+
+def test_an_exited_node_is_reaped_at_once_while_another_nodes_log_pipe_stays_open(monkeypatch):
+    """A node whose child keeps its log pipe open must not keep other exited nodes as zombies."""
+    import scoop_bringup.supervisor as supervisor_module
+    from scoop_bringup.graph_spec import NodeSpec
+
+    scripts = {
+        "holder": "(sleep 6) & echo holder-done",  # exits at once; its child holds the pipe 6 s
+        "quick": "sleep 0.5; echo quick-done",
+    }
+    monkeypatch.setattr(
+        supervisor_module, "command_line", lambda spec, inline=None: ["sh", "-c", scripts[spec.name]]
+    )
+    lines: list[str] = []
+    sup = Supervisor([NodeSpec("x", "sh", name=n) for n in scripts], env=dict(os.environ), log=lines.append)
+    sup.start()
+    sup.watch()
+    try:
+        quick = sup.processes["quick"]
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not any(
+            "quick (pid" in line and "exited" in line for line in lines
+        ):
+            time.sleep(0.05)
+        state = pathlib.Path(f"/proc/{quick.pid}/stat")
+        reaped_after = time.monotonic() - quick.started
+        assert not state.exists(), "the quick node is still a zombie"
+        assert reaped_after < 1.8, f"the quick node was reported {reaped_after:.1f} s after its start"
+        assert "[quick] quick-done" in lines, "its last line came before its exit report"
+        # The holder is reported once its log pipe closes or LOG_DRAIN_S after its exit.
+        holder = sup.processes["holder"]
+        while time.monotonic() < deadline and not holder.reported:
+            time.sleep(0.05)
+        assert (
+            holder.reported and time.monotonic() - holder.started < 1.0 + supervisor_module.LOG_DRAIN_S + 0.5
+        )
+        assert "[holder] holder-done" in lines
+    finally:
+        sup.stop(timeout=1.0, escalate=1.0)
