@@ -14,8 +14,14 @@
   <exec_depend>scoop_model</exec_depend>
   <exec_depend>scoop_planner</exec_depend>
   <exec_depend>scoop_bringup</exec_depend>
+  <exec_depend>scoop_arm_driver</exec_depend>
   <exec_depend>scoop_node</exec_depend>
   <exec_depend>action_msgs</exec_depend>
+  <exec_depend>controller_manager_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rosidl_runtime_py</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

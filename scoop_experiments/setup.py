@@ -18,6 +18,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "scoop_check_cell = scoop_experiments.check_cell:main",
             "scoop_collect = scoop_experiments.collect:main",
             "scoop_closed_loop = scoop_experiments.closed_loop:main",
             "scoop_decision_bench = scoop_experiments.decision_bench:main",

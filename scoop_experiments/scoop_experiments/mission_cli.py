@@ -38,6 +38,8 @@ from action_msgs.msg import GoalStatus
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import add_foxglove_argument, resolve_graph, with_foxglove
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
+from scoop_experiments.check_cell import expectation_from_graph, preflight
+from scoop_experiments.preflight import checklist
 from scoop_experiments.terrains import DEFAULT_MISSION_TERRAIN, TERRAIN_CHOICES, mission_terrain
 from scoop_model.cli_args import finite_or_none, float_in, int_in
 from scoop_msgs.action import CollectSample
@@ -65,6 +67,7 @@ CANCEL_WAIT_S = 4.0  # after Ctrl-C: wait this long for the cancelled mission's 
 STOP_GRAPH_S = 3.0  # ... then this long for the graph's nodes to end on SIGINT (then SIGTERM/SIGKILL)
 SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node died
 RESPAWN_WAIT_S = 60.0  # wait this long for a respawned mission node to serve again
+PREFLIGHT_S = 2.0  # s the preflight samples the cell's topics before the goal
 GOAL_ANSWER_S = 15.0  # a goal unanswered this long is sent again (same mission_id)
 
 
@@ -340,6 +343,11 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--out", default="", help="output folder (default runs/mission-<time>)")
     ap.add_argument(
+        "--skip-preflight",
+        action="store_true",
+        help="send the goal even if the cell's preflight (scoop_check_cell) fails",
+    )
+    ap.add_argument(
         "--timeout",
         type=float_in(0.0, 7 * 86400.0, low_open=True),
         default=1800.0,
@@ -422,6 +430,31 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.monotonic()
             supervisor.stop(timeout=STOP_GRAPH_S, escalate=1.0)
             print(f"[mission] graph stopped ({time.monotonic() - t0:.1f} s)", flush=True)
+
+
+def run_preflight(node, args: argparse.Namespace) -> bool:
+    """The cell's preflight (scoop_check_cell) on the graph of ``--graph``; False: do not start.
+
+    The F/T sensor is zeroed first: the arm is at rest in free space before a mission, as the
+    arm driver zeroes it before every scoop that starts in free space. A failed check stops the
+    mission unless ``--skip-preflight``.
+    """
+    t0 = time.monotonic()
+    checks, _ = preflight(node, expectation_from_graph(args.graph), PREFLIGHT_S, True, time.sleep)
+    failed = [c for c in checks if not c.passed]
+    if failed:
+        print(checklist(checks), flush=True)
+        if not args.skip_preflight:
+            print(
+                "[mission] the preflight failed: not starting (--skip-preflight to start anyway)", flush=True
+            )
+            return False
+        print("[mission] the preflight failed; starting anyway (--skip-preflight)", flush=True)
+    else:
+        print(
+            f"[mission] preflight: all {len(checks)} checks pass ({time.monotonic() - t0:.1f} s)", flush=True
+        )
+    return True
 
 
 class MissionWatch:
@@ -536,6 +569,8 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
                 print(format_attempt(msg) + (f"\n{belief}" if belief else ""), flush=True)
                 print(format_stages(msg), flush=True)
 
+        if not run_preflight(node, args):
+            return 1
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
         if not client.wait_for_server(timeout_sec=60.0):
