@@ -9,6 +9,7 @@
 
   <exec_depend>scoop_msgs</exec_depend>
   <exec_depend>scoop_description</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>scoop_node</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

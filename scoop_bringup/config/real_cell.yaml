@@ -35,6 +35,7 @@ nodes:
       - color_topic: /camera/camera/color/image_raw                    # realsense-ros: namespace camera, name camera
         depth_topic: /camera/camera/aligned_depth_to_color/image_raw   # only with align_depth.enable
         camera_info_topic: /camera/camera/color/camera_info
+        camera_pose_source: tf      # tray -> camera_color_optical_frame from /tf_static: scoop_tf's, or a calibration's
     required: true
   - package: scoop_perception
     executable: patch_node

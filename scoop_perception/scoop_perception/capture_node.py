@@ -10,7 +10,9 @@ Offers:
   stamped and received after the request arrived (less ``capture.max_age`` s), so the image
   shows the scene after the request (stamps are compared with this node's clock: set
   ``use_sim_time`` alike on camera and node), and returns it with a unique id, metric
-  32FC1 depth, the intrinsics and ``cell.T_tray_camera``. A camera_info with non-zero D
+  32FC1 depth, the intrinsics and the camera's pose ``T_tray_camera``: ``cell.T_tray_camera``,
+  or with ``camera_pose_source: tf`` the transform ``tray_frame`` -> the image's frame from
+  ``/tf_static`` and ``/tf`` (the latest of each edge; none answers TRANSFORM_UNAVAILABLE). A camera_info with non-zero D
   (plumb_bob, rational_polynomial, equidistant) has both images undistorted onto K's pinhole
   image first (``undistort.py``; the observation's D is then zero); another model with
   non-zero D is refused with INVALID_IMAGE naming the valid ones.
@@ -31,24 +33,27 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
+from scoop_description.tf_tree import FrameError, FrameTransform, lookup
 from scoop_msgs.msg import RGBDObservation
 from scoop_msgs.srv import CaptureObservation
 from scoop_node import Param, Parameters, run
 from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_perception.conversions import (
     depth_from_image,
+    frame_transforms_from_tf_msg,
     intrinsics_from_camera_info,
     observation_to_msg,
     rgb_from_image,
     stamp_to_seconds,
 )
-from scoop_perception.errors import InvalidImageError, PerceptionError
+from scoop_perception.errors import InvalidImageError, PerceptionError, TransformUnavailableError
 from scoop_perception.node_common import CELL_PARAMETERS, pose_parameter
 from scoop_perception.observation import Observation, new_observation_id
 from scoop_perception.observation_store import ObservationStore
 from scoop_perception.sync import COLOR, DEPTH, StampedPair, StampSynchronizer
 from scoop_perception.tray_geometry import valid_depth_mask
 from scoop_perception.undistort import Undistorter
+from tf2_msgs.msg import TFMessage
 
 MAX_TIMEOUT_S = 600.0  # longest wait a request may ask for (CaptureObservation.srv)
 MAX_FUTURE_STAMP_S = 10.0  # images stamped further ahead of this node's clock are dropped
@@ -59,6 +64,15 @@ SENSOR_QOS = {
     "best_effort": qos_profile_sensor_data,
 }
 
+
+CAMERA_POSE_SOURCES = ("cell", "tf")
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+TF_STATIC_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 PARAMETERS = (
     *CELL_PARAMETERS,
@@ -121,6 +135,16 @@ PARAMETERS = (
         choices=tuple(SENSOR_QOS),
     ),
     Param("frame_id", "str", "", "camera optical frame name; empty = the colour image's frame_id"),
+    Param(
+        "camera_pose_source",
+        "str",
+        "cell",
+        "where T_tray_camera comes from: cell (the cell.T_tray_camera parameter) or tf (tray_frame -> the "
+        "camera frame on /tf_static and /tf, e.g. a hand-eye calibration's publisher)",
+        read_only=True,
+        choices=CAMERA_POSE_SOURCES,
+    ),
+    Param("tray_frame", "str", "tray", "the tray's frame on /tf (camera_pose_source tf)", read_only=True),
     *DIAGNOSTIC_PARAMETERS,
 )
 
@@ -188,6 +212,12 @@ class CaptureNode(Node):
             sensor_qos,
             callback_group=sensors,
         )
+        # camera_pose_source tf: the latest edge per child frame, static and dynamic (a tf buffer
+        # without history: the camera's pose at capture time is the latest one)
+        self._tf_edges: dict[str, FrameTransform] = {}
+        if self.get_parameter("camera_pose_source").value == "tf":
+            for topic, qos in (("/tf_static", TF_STATIC_QOS), ("/tf", TF_QOS)):
+                self.create_subscription(TFMessage, topic, self._on_tf, qos, callback_group=sensors)
         self.publisher = self.create_publisher(
             RGBDObservation, "~/observation", observation_qos(self.get_parameter("history_size").value)
         )
@@ -281,6 +311,10 @@ class CaptureNode(Node):
             return response
         try:
             observation = self._observation(pair, info)
+        except TransformUnavailableError as error:
+            response.error_code = CaptureObservation.Response.TRANSFORM_UNAVAILABLE
+            response.error_msg = str(error)
+            return response
         except PerceptionError as error:
             response.error_code = CaptureObservation.Response.INVALID_IMAGE
             response.error_msg = str(error)
@@ -291,6 +325,25 @@ class CaptureNode(Node):
         response.error_code = CaptureObservation.Response.SUCCESS
         response.observation = msg
         return response
+
+    def _on_tf(self, msg: TFMessage) -> None:
+        edges = frame_transforms_from_tf_msg(msg)
+        with self._lock:
+            self._tf_edges.update((e.child, e) for e in edges)
+
+    def _camera_pose(self, frame_id: str) -> np.ndarray:
+        """T_tray_camera (4, 4) of the camera frame ``frame_id``, from cell.yaml or from /tf."""
+        if self.get_parameter("camera_pose_source").value == "cell":
+            return pose_parameter(self, "cell.T_tray_camera")
+        tray = self.get_parameter("tray_frame").value
+        with self._lock:
+            edges = list(self._tf_edges.values())
+        try:
+            return lookup(edges, tray, frame_id)
+        except FrameError as error:
+            raise TransformUnavailableError(
+                f"camera_pose_source tf: no transform {tray} -> {frame_id} on /tf_static or /tf ({error})"
+            ) from None
 
     def _observation(self, pair: StampedPair[Image], info: CameraInfo) -> Observation:
         rgb = rgb_from_image(pair.color)
@@ -320,7 +373,7 @@ class CaptureNode(Node):
             rgb=rgb,
             depth=depth,
             K=K,
-            T_tray_camera=pose_parameter(self, "cell.T_tray_camera"),
+            T_tray_camera=self._camera_pose(frame_id),
         ).validate()
 
 

@@ -14,11 +14,18 @@ from geometry_msgs.msg import Pose
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from scoop_description.transforms import TransformError, quaternion_from_rotation, rotation_from_quaternion
+from scoop_description.tf_tree import FrameTransform
+from scoop_description.transforms import (
+    TransformError,
+    matrix_from_pose7,
+    quaternion_from_rotation,
+    rotation_from_quaternion,
+)
 from scoop_msgs.msg import RGBDObservation
 from scoop_node.images import depth_mm, image_message
 from scoop_perception.errors import InvalidImageError, InvalidInputError
 from scoop_perception.observation import Observation
+from tf2_msgs.msg import TFMessage
 
 COLOR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8")
 DEPTH_ENCODINGS = ("16UC1", "32FC1")
@@ -187,3 +194,13 @@ def observation_from_msg(msg: RGBDObservation) -> Observation:
         K=K,
         T_tray_camera=matrix_from_pose_msg(msg.t_tray_camera),
     ).validate()
+
+
+def frame_transforms_from_tf_msg(msg: TFMessage) -> list[FrameTransform]:
+    """The edges of a /tf or /tf_static message: ``T_parent_child`` (4, 4) each, leading '/' dropped."""
+    out = []
+    for t in msg.transforms:
+        tr, q = t.transform.translation, t.transform.rotation
+        T = matrix_from_pose7(np.array([tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w]))
+        out.append(FrameTransform(t.header.frame_id.lstrip("/"), t.child_frame_id.lstrip("/"), T))
+    return out

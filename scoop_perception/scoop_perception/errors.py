@@ -30,3 +30,7 @@ class OutsideError(PerceptionError):
 
 class UnknownObservationError(PerceptionError):
     """An observation id that is not held (never captured, or evicted from the history)."""
+
+
+class TransformUnavailableError(PerceptionError):
+    """The camera's pose is to come from /tf, and the tray -> camera transform is not there."""

@@ -8,6 +8,8 @@ import time
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import TransformStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -26,6 +28,7 @@ from scoop_perception.conversions import (
 from scoop_perception.patches import unpack_patches
 from scoop_perception.synthetic_scene import SyntheticScoop, heightfield_points, render
 from scoop_perception.tray_geometry import GridSpec
+from tf2_msgs.msg import TFMessage
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 GRAPH = pathlib.Path(__file__).resolve().parents[1] / "config" / "perception_graph.yaml"
@@ -237,3 +240,62 @@ def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
     reply = call(capture, CaptureObservation.Request(timeout=10.0))
     assert reply.error_code == CaptureObservation.Response.MISSING_CAMERA_INFO, reply.error_msg
     assert "/nobody/camera_info" in reply.error_msg
+
+
+def test_capture_takes_the_camera_pose_from_tf_when_told(graph, ros_node) -> None:
+    """camera_pose_source tf: T_tray_camera is tray -> the image's frame on /tf_static (a
+    hand-eye calibration's), not cell.yaml's; without that transform the capture says so."""
+    rgb, depth = render(SyntheticScoop().cloud(cell.T_tray_measure_cell()), floor_z=0.05)
+    camera = FakeCamera(ros_node)
+    camera.show(rgb, depth)
+    graph.start(
+        [
+            {
+                "package": "scoop_perception",
+                "executable": "capture_node",
+                "name": "scoop_capture",
+                "parameters": [{"camera_pose_source": "tf"}],
+            }
+        ]
+    )
+    capture = wait_for_service(ros_node, CaptureObservation, "/scoop_capture/capture", 60)
+    camera.wait_subscribed()
+    reply = call(capture, CaptureObservation.Request(timeout=10.0))
+    assert reply.error_code == CaptureObservation.Response.TRANSFORM_UNAVAILABLE, reply.error_msg
+    assert "tray -> camera_color_optical_frame" in reply.error_msg
+
+    latched = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    static = ros_node.create_publisher(TFMessage, "/tf_static", latched)
+
+    def edge(parent: str, child: str, xyz, quat) -> TransformStamped:
+        t = TransformStamped()
+        t.header.frame_id, t.child_frame_id = parent, child
+        t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = xyz
+        r = t.transform.rotation
+        r.x, r.y, r.z, r.w = quat
+        return t
+
+    # a calibration 2 cm off cell.yaml's, through an intermediate frame: tray -> mount -> optical
+    static.publish(
+        TFMessage(
+            transforms=[
+                edge("tray", "camera_mount", (0.02, 0.0, 0.5), (0.0, 0.0, 0.0, 1.0)),
+                edge("camera_mount", "camera_color_optical_frame", (0.0, 0.0, 0.4), (1.0, 0.0, 0.0, 0.0)),
+            ]
+        )
+    )
+    deadline = time.monotonic() + 30
+    while True:
+        reply = call(capture, CaptureObservation.Request(timeout=10.0))
+        if (
+            reply.error_code != CaptureObservation.Response.TRANSFORM_UNAVAILABLE
+            or time.monotonic() > deadline
+        ):
+            break
+        time.sleep(0.2)
+    assert reply.error_code == CaptureObservation.Response.SUCCESS, reply.error_msg
+    p, q = reply.observation.t_tray_camera.position, reply.observation.t_tray_camera.orientation
+    assert (p.x, p.y, p.z) == pytest.approx((0.02, 0.0, 0.9))
+    assert abs(q.x) == pytest.approx(1.0)  # camera z down, as cell.yaml's
