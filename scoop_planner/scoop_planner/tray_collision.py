@@ -86,7 +86,13 @@ class TrayCollisionModel:
         lo, hi = np.asarray(self.scoop_box_min, float), np.asarray(self.scoop_box_max, float)
         scoop = _box_surface_points(lo, hi, self.point_spacing)
         handle = _segment_points(np.asarray(self.flange_in_tip, float), np.array([lo[0], 0.0, 0.0]), 0.01)
-        object.__setattr__(self, "scoop_points_tip", np.vstack([scoop, handle]))
+        points = np.vstack([scoop, handle])
+        object.__setattr__(self, "scoop_points_tip", points)
+        # a sphere around the scoop's points: clear of every box by more than the margin, no
+        # point of them can collide (the exact check below is skipped then)
+        centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+        object.__setattr__(self, "_scoop_centre_tip", centre)
+        object.__setattr__(self, "_scoop_radius", float(np.max(np.linalg.norm(points - centre, axis=1))))
 
     def box_distances(self, points: np.ndarray) -> np.ndarray:
         """Distances (M, B) from points (M, 3) in the tray frame to each box (0 inside)."""
@@ -110,13 +116,32 @@ class TrayCollisionModel:
         Returns:
             A phrase such as ``"scoop vs wall +x"`` or ``"arm vs floor"``, None when free.
         """
-        pts = self.scoop_points_tip @ T_tray_tip[:3, :3].T + T_tray_tip[:3, 3]
-        hit = self.box_distances(pts) < self.margin
-        if hit.any():
-            return f"scoop vs {self.box_names[int(np.argwhere(hit)[0, 1])]}"
+        # Bounding spheres first, in one call: the scoop's points, then each link of the arm.
+        # A sphere farther than its reach from every box (by 1 um, against rounding) holds no
+        # colliding point (a point's distance to a box is at least the centre's less the radius),
+        # so the exact check of its points is skipped; the rest are checked in arm_points' order.
+        R, t = T_tray_tip[:3, :3], T_tray_tip[:3, 3]
+        reach = self.link_radius + self.margin
+        centres, radii, reaches = [R @ self._scoop_centre_tip + t], [self._scoop_radius], [self.margin]
+        links = []
         if T_tray_frames is not None:
-            arm = self.arm_points(T_tray_frames)
-            hit = self.box_distances(arm) < self.link_radius + self.margin
+            links = list(itertools.pairwise(T_tray_frames[1:, :3, 3]))
+            for a, b in links:
+                centres.append(0.5 * (a + b))
+                radii.append(0.5 * float(np.linalg.norm(b - a)))
+                reaches.append(reach)
+        clear = (
+            np.min(self.box_distances(np.asarray(centres)), axis=1) - np.asarray(radii)
+            > np.asarray(reaches) + 1e-6
+        )
+        if not clear[0]:
+            hit = self.box_distances(self.scoop_points_tip @ R.T + t) < self.margin
+            if hit.any():
+                return f"scoop vs {self.box_names[int(np.argwhere(hit)[0, 1])]}"
+        for (a, b), free in zip(links, clear[1:], strict=True):
+            if free:
+                continue
+            hit = self.box_distances(_segment_points(a, b, self.point_spacing)) < reach
             if hit.any():
                 return f"arm vs {self.box_names[int(np.argwhere(hit)[0, 1])]}"
         return None
