@@ -206,11 +206,12 @@ class UR5eKinematics:
             return np.empty((0, 6))
         out = _wrap(np.array(sols))
         # Drop duplicates (q3 = 0 or pi, q1 branches meeting at r = d4).
-        keep: list[np.ndarray] = []
-        for s in out:
-            if all(np.max(np.abs(_wrap(s - k))) > 1e-9 for k in keep):
-                keep.append(s)
-        return np.array(keep)
+        same = np.max(np.abs(_wrap(out[:, None, :] - out[None, :, :])), axis=2) <= 1e-9  # (n, n)
+        keep: list[int] = []
+        for i in range(len(out)):
+            if not same[i, keep].any():
+                keep.append(i)
+        return out[keep]
 
     def lift_to_limits(self, q: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
         """The 2 pi-equivalent of ``q`` (6,) nearest ``q_ref`` (6,) per joint inside the limits, or None."""
