@@ -30,6 +30,8 @@ setup(
             "echo_node = scoop_bringup.echo_node:main",
             "foxglove_bridge_node = scoop_bringup.foxglove_bridge_node:main",
             "tf_node = scoop_bringup.tf_node:main",
+            "lifecycle_node = scoop_bringup.lifecycle_node:main",
+            "scoop_lifecycle = scoop_bringup.lifecycle_node:cli_main",
         ],
     },
 )

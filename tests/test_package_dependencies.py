@@ -69,6 +69,7 @@ WORKSPACE = set(PYTHON_PACKAGES) | INTERFACE_PACKAGES
 ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs", "launch", "launch_ros"}
 ROS |= {
     "diagnostic_msgs",
+    "lifecycle_msgs",
     "nav_msgs",
     "rcl_interfaces",
     "rclpy",

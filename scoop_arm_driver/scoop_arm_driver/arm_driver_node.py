@@ -30,6 +30,28 @@ only (so the same node drives the simulator and a real UR5e):
 
 Feedback (``feedback_rate``): progress, phase, measured pose, force norm. One goal at a time.
 
+A managed (lifecycle) node, ``rclpy.lifecycle``: it commands nothing until it is configured and
+activated (``scoop_lifecycle --activate /scoop_arm_driver``, the graph's ``scoop_lifecycle``
+node, or ``ros2 lifecycle set``). The transitions:
+
+- constructed (unconfigured): parameters declared and checked (a bad value ends the process with
+  code 2), ``/diagnostics`` and the ``~/execute_scoop`` server up; a goal is answered at once
+  with NOT_ACTIVE and a sentence naming the state (a server that exists and says why, rather
+  than one a client cannot find or a rejection without a reason);
+- ``on_configure``: reads the read-only wiring (``controller``, ``base_frame``, ``wrench_topic``,
+  ``zero_ft_service``), subscribes ``current_pose`` and the wrench, creates the parameter and
+  zeroing clients and the ``target_frame`` lifecycle publisher (disabled); a name ROS refuses
+  fails the transition (the node stays unconfigured, the reason logged);
+- ``on_activate``: enables the publisher; goals run from here on;
+- ``on_deactivate``: a running scoop stops its target stream and retracts (the cancel path, result
+  DEACTIVATED) *before* the transition completes: the ``~/change_state`` request that
+  deactivates (or shuts down) an active driver mid-scoop waits for the retraction, the node
+  staying active meanwhile, so a driver that reports inactive publishes nothing; then the
+  publisher is disabled;
+- ``on_cleanup`` / ``on_shutdown`` / ``on_error``: destroy the subscriptions, clients and
+  publisher (back to what the constructor made). On SIGINT a running scoop retracts first
+  (below), then the node shuts down (finalized), as an rclcpp lifecycle node does when destroyed.
+
 Threads: one single-threaded executor serves every callback (the controller's state topics,
 the goal, cancel and result services, the parameter-service responses); none of them blocks,
 so a goal is answered promptly whatever the controller's parameter service does. A goal's
@@ -47,8 +69,11 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from lifecycle_msgs.msg import Transition
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.lifecycle import LifecycleNode, LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
@@ -85,6 +110,10 @@ SIM_STALL_S = 30.0
 # While shutting down (SIGINT), a retraction whose current_pose is this old (wall s) is given up:
 # the controller has stopped (the whole graph gets the signal at once), nothing follows targets.
 SHUTDOWN_STALE_S = 0.5
+# The transitions that leave the active state (lifecycle_msgs/Transition ids and labels): a
+# ~/change_state request for one of them while a scoop runs waits for its retraction.
+LEAVE_ACTIVE = {Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_ACTIVE_SHUTDOWN}
+LEAVE_ACTIVE_LABELS = {"deactivate", "shutdown"}
 _FLOATS = {  # name: (default, description, min, max)
     "stream_rate": (100.0, "target_frame publication rate, Hz", 1.0, 1000.0),
     "feedback_rate": (10.0, "action feedback rate, Hz", 0.1, 100.0),
@@ -205,34 +234,36 @@ class _Abort(Exception):
         self.moved = moved  # the arm had started moving (a lost wrench mid-scoop: retract)
 
 
-class ArmDriverNode(Node):
-    """Thin wrapper around the pure schedule, monitor and retract modules."""
+class ArmDriverNode(LifecycleNode):
+    """Thin wrapper around the pure schedule, monitor and retract modules (a lifecycle node:
+    see the module docstring for what each transition does)."""
 
     def __init__(self) -> None:
-        super().__init__("scoop_arm_driver")
+        Node.__init__(self, "scoop_arm_driver")
+        # The lifecycle services get a reentrant group of their own: a deactivation mid-scoop
+        # awaits the retraction (_on_change_state) while the single-threaded executor goes on
+        # serving the poses, wrench and parameter answers the retraction needs.
+        LifecycleNodeMixin.__init__(self, callback_group=ReentrantCallbackGroup())
         self.params = Parameters(self, PARAMETERS)
-        ctrl = self.get_parameter("controller").value.rstrip("/")
         self._base_frame = self.get_parameter("base_frame").value
         self._pose = _Latest()
         self._force = _Latest()
         self._wrench_topic = str(self.get_parameter("wrench_topic").value)
         self.diagnostics = Diagnostics(self)
-        health = self.diagnostics.health
-        self._pose_watch = health.topic(f"{ctrl}/current_pose", max_age=STATE_MAX_AGE_S)
-        self._wrench_watch = health.topic(self._wrench_topic, max_age=STATE_MAX_AGE_S)
         self._stiffness_level: int | None = None  # the level last applied to the controller
         self._goal_force_limit = float("nan")  # N, of the running (or last) scoop
-        health.set_state(Level.OK, "idle")
-        health.add_values(self._diagnostic_values)
-        self.create_subscription(PoseStamped, f"{ctrl}/current_pose", self._on_pose, 10)
-        self.create_subscription(WrenchStamped, self._wrench_topic, self._on_wrench, qos_profile_sensor_data)
-        zero = str(self.get_parameter("zero_ft_service").value)
-        self._zero_ft = self.create_client(Trigger, zero) if zero else None
-        self._target_pub = self.create_publisher(PoseStamped, f"{ctrl}/target_frame", 10)
-        self._set_params = self.create_client(SetParameters, f"{ctrl}/set_parameters")
-        self._get_params = self.create_client(GetParameters, f"{ctrl}/get_parameters")
+        self.lifecycle_state = "unconfigured"  # the primary state, as lifecycle_msgs/State labels it
+        self._configured_subs: list = []  # what on_configure created, destroyed by _release
+        self._configured_clients: list = []
+        self._target_pub = None
+        self._set_params = self._get_params = self._zero_ft = None
+        self._pose_watch = self._wrench_watch = None
         self._busy = threading.Lock()
+        self._running: Future | None = None  # the running (or last) scoop's result
         self.stopping = threading.Event()  # SIGINT: a running scoop stops and retracts, then the node exits
+        self._leaving = threading.Event()  # a deactivation or shutdown: a running scoop stops and retracts
+        self._set_health()
+        self.diagnostics.health.add_values(self._diagnostic_values)
         self._server = ActionServer(
             self,
             ExecuteScoop,
@@ -241,18 +272,154 @@ class ArmDriverNode(Node):
             goal_callback=self._on_goal,
             cancel_callback=lambda _h: CancelResponse.ACCEPT,
         )
-        self.get_logger().info(f"executing scoops on ~/execute_scoop through {ctrl}")
+        # rclpy runs a transition inside the ~/change_state callback; one that leaves the active
+        # state mid-scoop first awaits the retraction (see _on_change_state)
+        service = self._service_change_state
+        self._change_state = service.callback
+        service.callback = self._on_change_state
+        self.get_logger().info(
+            "unconfigured: configure and activate me (lifecycle) to execute scoops on ~/execute_scoop"
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+    def _set_health(self, note: str = "") -> None:
+        if self.lifecycle_state == "active":
+            self.diagnostics.health.set_state(Level.OK, f"idle{note}")
+        else:
+            self.diagnostics.health.set_state(
+                Level.WARN,
+                f"{self.lifecycle_state} (lifecycle): commands nothing until configured and activated",
+            )
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read the wiring, subscribe the controller's state and the wrench, create the clients
+        and the (disabled) target publisher."""
+        ctrl = str(self._p("controller")).rstrip("/")
+        health = self.diagnostics.health
+        try:
+            self._pose_watch = health.topic(f"{ctrl}/current_pose", max_age=STATE_MAX_AGE_S)
+            self._wrench_watch = health.topic(self._wrench_topic, max_age=STATE_MAX_AGE_S)
+            self._configured_subs.append(
+                self.create_subscription(PoseStamped, f"{ctrl}/current_pose", self._on_pose, 10)
+            )
+            self._configured_subs.append(
+                self.create_subscription(
+                    WrenchStamped, self._wrench_topic, self._on_wrench, qos_profile_sensor_data
+                )
+            )
+            zero = str(self._p("zero_ft_service"))
+            self._zero_ft = self.create_client(Trigger, zero) if zero else None
+            self._set_params = self.create_client(SetParameters, f"{ctrl}/set_parameters")
+            self._get_params = self.create_client(GetParameters, f"{ctrl}/get_parameters")
+            self._configured_clients += [
+                c for c in (self._zero_ft, self._set_params, self._get_params) if c is not None
+            ]
+            self._target_pub = self.create_lifecycle_publisher(PoseStamped, f"{ctrl}/target_frame", 10)
+        except Exception as exc:  # an invalid topic or service name: stay unconfigured, say why
+            self.get_logger().error(f"configure failed: {type(exc).__name__}: {exc}")
+            self.diagnostics.health.error(f"configure failed: {exc}")
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        self.lifecycle_state = "inactive"
+        self._set_health()
+        self.get_logger().info(
+            f"configured: {ctrl}, wrench {self._wrench_topic}; activate me to execute scoops"
+        )
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the target publisher: goals run from here on."""
+        self._leaving.clear()
+        ret = super().on_activate(state)  # enables the lifecycle publisher
+        if ret == TransitionCallbackReturn.SUCCESS:
+            self.lifecycle_state = "active"
+            self._set_health()
+            self.get_logger().info("active: executing scoops on ~/execute_scoop")
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop a running scoop (retracting: see _on_change_state) and disable the target publisher."""
+        self._leaving.set()
+        ret = super().on_deactivate(state)  # disables the lifecycle publisher
+        self.lifecycle_state = "inactive"
+        self._set_health()
+        self.get_logger().info("inactive: commanding nothing")
+        return ret
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self.lifecycle_state = "unconfigured"
+        self._set_health()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._leaving.set()
+        if not self._busy.locked():  # a scoop that outlived SIGINT's drain keeps its entities until exit
+            self._release()
+        self.lifecycle_state = "finalized"
+        self._set_health()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._leaving.set()
+        if not self._busy.locked():
+            self._release()
+        self.lifecycle_state = "unconfigured"
+        self._set_health()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        """Destroy what on_configure created."""
+        for sub in self._configured_subs:
+            self.destroy_subscription(sub)
+        for client in self._configured_clients:
+            self.destroy_client(client)
+        if self._target_pub is not None:
+            self.destroy_lifecycle_publisher(self._target_pub)
+        self._configured_subs.clear()
+        self._configured_clients.clear()
+        self._target_pub = self._set_params = self._get_params = self._zero_ft = None
+        self._pose.clear()
+        self._force.clear()
+
+    async def _on_change_state(self, request, response):
+        """rclpy's ~/change_state callback, after a running scoop retracted if the transition
+        leaves the active state (deactivate, shutdown): the node stays active, commanding,
+        until the arm is out; then the transition runs (on_deactivate, on_shutdown)."""
+        t = request.transition
+        leaves = t.id in LEAVE_ACTIVE or t.label in LEAVE_ACTIVE_LABELS
+        running = self._running
+        if leaves and self.lifecycle_state == "active" and running is not None and not running.done():
+            self.get_logger().warn(
+                f"{t.label or t.id} requested mid-scoop: stopping the scoop and retracting first"
+            )
+            self._leaving.set()
+            try:
+                await running
+            except Exception:  # the scoop's failure is its own result's business
+                pass
+        return self._change_state(request, response)
+
+    def finalize(self) -> None:
+        """Shut the node down (lifecycle state finalized) unless it already is; the process's end."""
+        if self.lifecycle_state != "finalized":
+            try:
+                self.trigger_shutdown()
+            except Exception as exc:  # a transition in progress: the process ends anyway
+                self.get_logger().debug(f"no shutdown transition: {exc}")
 
     # ------------------------------------------------------------------ parameters and inputs
     def _p(self, name: str):
         return self.get_parameter(name).value
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        self._pose_watch.tick()
+        if self._pose_watch is not None:
+            self._pose_watch.tick()
         self._pose.set(pose7_from_msg(msg))
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._wrench_watch.tick()
+        if self._wrench_watch is not None:
+            self._wrench_watch.tick()
         self._force.set(force_from_wrench(msg))
 
     def _diagnostic_values(self) -> list[tuple[str, object]]:
@@ -261,6 +428,7 @@ class ArmDriverNode(Node):
         level = self._stiffness_level
         return [
             ("controller", str(self._p("controller"))),
+            ("lifecycle state", self.lifecycle_state),
             ("executing", self._busy.locked()),
             ("stiffness applied", {None: "none yet", 0: "soft", 1: "hard"}.get(level, str(level))),
             ("default force limit (N)", float(self._p("default_max_force"))),
@@ -271,6 +439,8 @@ class ArmDriverNode(Node):
         ]
 
     def _on_goal(self, _goal) -> GoalResponse:
+        """Reject a goal while one executes; accept any other (one the driver cannot run while
+        not active is answered at once with NOT_ACTIVE and why, see _execute)."""
         if self._busy.locked():
             self.get_logger().warn("rejecting a goal: a scoop is executing")
             return GoalResponse.REJECT
@@ -461,7 +631,7 @@ class ArmDriverNode(Node):
                     moved=True,
                 )
             if monitor is not None:
-                if goal_handle.is_cancel_requested or self.stopping.is_set():
+                if goal_handle.is_cancel_requested or self.stopping.is_set() or self._leaving.is_set():
                     return "cancel", measured
                 violation = monitor.check(target[:3], None if measured is None else measured[:3], force)
                 if violation is not None:
@@ -521,8 +691,24 @@ class ArmDriverNode(Node):
         return "the arm was retracted"
 
     # ------------------------------------------------------------------ action
+    def _not_active(self) -> str:
+        """Why a goal cannot run now ("" when the driver is active)."""
+        if self.lifecycle_state == "active" and not self._leaving.is_set():
+            return ""
+        state = "being deactivated" if self.lifecycle_state == "active" else self.lifecycle_state
+        return (
+            f"the arm driver is {state} (lifecycle): it commands nothing until configured and activated "
+            f"(scoop_lifecycle --activate {self.get_fully_qualified_name()}, or ros2 lifecycle set "
+            f"{self.get_fully_qualified_name()} configure, then activate); nothing moved"
+        )
+
     async def _execute(self, goal_handle) -> ExecuteScoop.Result:
         """Run the goal in a worker thread and await its result (the executor stays free)."""
+        if why := self._not_active():
+            result = ExecuteScoop.Result(error_code=R.NOT_ACTIVE, error_msg=why)
+            self.get_logger().warn(f"scoop refused ({R.NOT_ACTIVE}): {why}")
+            goal_handle.abort()
+            return result
         done = Future(executor=self.executor)
         done.add_done_callback(lambda _f: None)  # its completion wakes the executor
 
@@ -542,6 +728,7 @@ class ArmDriverNode(Node):
                 if rclpy.ok(context=self.context) and not self.stopping.is_set():
                     raise
 
+        self._running = done
         threading.Thread(target=work, name="execute_scoop", daemon=True).start()
         return await done
 
@@ -596,8 +783,13 @@ class ArmDriverNode(Node):
             )
             if outcome == "cancel":
                 retracted = self._retract(goal_handle, measured)
-                why = "cancelled" if goal_handle.is_cancel_requested else "the driver is shutting down"
-                result.error_code, result.error_msg = R.CANCELED, f"{why}; {retracted}"
+                if goal_handle.is_cancel_requested:
+                    result.error_code, why = R.CANCELED, "cancelled"
+                elif self.stopping.is_set():
+                    result.error_code, why = R.CANCELED, "the driver is shutting down"
+                else:
+                    result.error_code, why = R.DEACTIVATED, "the arm driver was deactivated mid-scoop"
+                result.error_msg = f"{why}; {retracted}"
                 self.get_logger().info(f"scoop stopped: {result.error_msg}")
             else:
                 result.error_code, result.error_msg = R.SUCCESS, ""
@@ -611,9 +803,7 @@ class ArmDriverNode(Node):
         if monitor is not None:
             result.peak_force, result.peak_tracking_error = monitor.peak_force, monitor.peak_tracking_error
         result.duration = self._now() - started
-        self.diagnostics.health.set_state(
-            Level.OK, f"idle (last scoop: {'done' if result.error_code == R.SUCCESS else result.error_msg})"
-        )
+        self._set_health(f" (last scoop: {'done' if result.error_code == R.SUCCESS else result.error_msg})")
         self.diagnostics.health.set("last scoop peak force (N)", float(result.peak_force))
         if result.error_code == R.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
@@ -638,6 +828,7 @@ def main(args: list[str] | None = None) -> None:
         stop=lambda node: node.stopping,
         drain=lambda node: node._busy.locked(),
         drain_timeout=SHUTDOWN_RETRACT_S,
+        on_stop=lambda node: node.finalize(),
     )
 
 

@@ -18,7 +18,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import GetParameters
 
-from scoop_bringup.testing import call, get_result, send_goal, wait_for_action, wait_for_service
+from scoop_bringup.testing import activate, call, get_result, send_goal, wait_for_action, wait_for_service
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopAction, ScoopTrajectory
 
@@ -133,6 +133,7 @@ def driver(graph, ros_node, controller):
         ]
     )
     client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+    activate(ros_node)  # a lifecycle node: it executes nothing until activated
     params = wait_for_service(ros_node, GetParameters, "/cartesian_compliance_controller/get_parameters", 60)
     return g, client, params
 
@@ -294,6 +295,7 @@ def test_without_a_controller_the_goal_says_so(graph, ros_node) -> None:
         ]
     )
     client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+    activate(ros_node)  # a lifecycle node: it executes nothing until activated
     res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_SOFT)), 30)
     assert res.result.error_code == R.CONTROLLER_UNAVAILABLE and "current_pose" in res.result.error_msg
 
@@ -315,6 +317,7 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
         ]
     )
     client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+    activate(ros_node)  # a lifecycle node: it executes nothing until activated
     pub = ros_node.create_publisher(Clock, "/clock", 10)
     running = threading.Event()
     stop = threading.Event()
@@ -368,3 +371,154 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
     finally:
         stop.set()
         thread.join()
+
+
+# -- the lifecycle -------------------------------------------------------------------------------
+class TargetLog:
+    """Records the target_frame messages the controller receives (arrival time, z)."""
+
+    def __init__(self, node) -> None:
+        self.rows: list[tuple[float, float]] = []
+        self._lock = threading.Lock()
+        self.sub = node.create_subscription(
+            PoseStamped, "/cartesian_compliance_controller/target_frame", self._on, 100
+        )
+
+    def _on(self, msg: PoseStamped) -> None:
+        with self._lock:
+            self.rows.append((time.monotonic(), msg.pose.position.z))
+
+    def since(self, t0: float) -> np.ndarray:
+        with self._lock:
+            return np.array([z for t, z in self.rows if t >= t0])
+
+
+def _change_state(ros_node, transition: int) -> bool:
+    from lifecycle_msgs.srv import ChangeState
+
+    client = wait_for_service(ros_node, ChangeState, "/scoop_arm_driver/change_state", 60)
+    request = ChangeState.Request()
+    request.transition.id = transition
+    try:
+        return call(client, request, 60).success
+    finally:
+        ros_node.destroy_client(client)
+
+
+def _lifecycle_driver(graph, ros_node):
+    g = graph.start(
+        [
+            {
+                "package": "scoop_arm_driver",
+                "executable": "arm_driver_node",
+                "name": "scoop_arm_driver",
+                "parameters": [
+                    {
+                        "retract_height": 0.1,
+                        "retract_speed": 0.2,
+                        "settle_time": 1.0,
+                        "state_timeout": STATE_TIMEOUT,
+                    }
+                ],
+            }
+        ]
+    )
+    return g, wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+
+
+def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivated(
+    graph, ros_node, controller
+):
+    """A lifecycle node: unconfigured and inactive it publishes no target and answers a goal with
+    NOT_ACTIVE; active, a scoop runs; deactivated mid-scoop it stops, retracts and only then
+    reports inactive, after which the controller gets nothing more; get_state says each state."""
+    from lifecycle_msgs.msg import Transition
+
+    from scoop_bringup.testing import lifecycle_state
+
+    g, client = _lifecycle_driver(graph, ros_node)
+    targets = TargetLog(ros_node)
+    log = PoseLog(ros_node)
+    assert lifecycle_state(ros_node) == "unconfigured"
+    for state, move in (("unconfigured", Transition.TRANSITION_CONFIGURE), ("inactive", None)):
+        res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 30)
+        assert res.status == GoalStatus.STATUS_ABORTED and res.result.error_code == R.NOT_ACTIVE
+        assert f"is {state} (lifecycle)" in res.result.error_msg and "nothing moved" in res.result.error_msg
+        if move is not None:
+            assert _change_state(ros_node, move)
+            assert lifecycle_state(ros_node) == "inactive"
+    time.sleep(0.5)
+    assert targets.since(0.0).size == 0, "the driver published targets before it was activated"
+
+    assert activate(ros_node) == ["inactive", "activate", "active"]
+    assert lifecycle_state(ros_node) == "active"
+    res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
+    assert res.result.error_code == R.SUCCESS, res.result.error_msg
+    assert targets.since(0.0).size > 50
+
+    handle = _send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT))
+    time.sleep(2.0)  # on the way down (the dip's bottom is at 4 s)
+    t_request = time.monotonic()
+    assert _change_state(ros_node, Transition.TRANSITION_DEACTIVATE)  # answered once retracted
+    t_answer = time.monotonic()
+    res = get_result(handle, 30)
+    assert res.status == GoalStatus.STATUS_ABORTED and res.result.error_code == R.DEACTIVATED
+    assert "deactivated mid-scoop" in res.result.error_msg and "the arm was retracted" in res.result.error_msg
+    assert res.result.duration < 7.0  # stopped, not run to the end of the 8 s dip
+    assert lifecycle_state(ros_node) == "inactive"
+    # the targets since the request: the scoop's last ones down to where it stopped, then the
+    # retraction 0.1 m straight up from the measured pose there
+    retract = targets.since(t_request)
+    assert retract.size > 10 and retract.max() - retract.min() == pytest.approx(0.1, abs=0.02)
+    assert log.now() == pytest.approx(retract.max(), abs=0.01)  # the arm followed it
+    time.sleep(1.0)
+    assert targets.since(t_answer + 0.5).size == 0, "targets after the driver reported inactive"
+    res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 30)
+    assert res.result.error_code == R.NOT_ACTIVE and "is inactive" in res.result.error_msg
+    assert g.alive("scoop_arm_driver")
+
+
+def test_the_graphs_lifecycle_manager_activates_the_driver_and_again_after_a_respawn(graph, ros_node):
+    """scoop_lifecycle (lifecycle_node) brings the driver up at start and a new process of it
+    again; a driver deactivated on purpose stays inactive. The one-shot command reports states
+    and exits 3 for a node that is not there."""
+    from lifecycle_msgs.msg import Transition
+
+    from scoop_bringup.testing import lifecycle_state
+
+    g = graph.start(
+        [
+            {"package": "scoop_arm_driver", "executable": "arm_driver_node", "name": "scoop_arm_driver"},
+            {
+                "package": "scoop_bringup",
+                "executable": "lifecycle_node",
+                "name": "scoop_lifecycle",
+                "parameters": [{"node_names": ["/scoop_arm_driver"], "poll_period": 0.2}],
+            },
+        ]
+    )
+
+    def wait_state(wanted: str, timeout: float = 60.0) -> None:
+        end = time.monotonic() + timeout
+        while (state := lifecycle_state(ros_node)) != wanted:
+            assert time.monotonic() < end, f"the driver stayed {state}, not {wanted}"
+            time.sleep(0.2)
+
+    wait_state("active")
+    assert _change_state(ros_node, Transition.TRANSITION_DEACTIVATE)
+    time.sleep(2.0)  # ten looks of the manager
+    assert lifecycle_state(ros_node) == "inactive", "the manager undid a deliberate deactivation"
+    g.restart("scoop_arm_driver")  # a new process, unconfigured: the manager brings it up
+    wait_state("active")
+    assert "a new process serves it" in g.output("scoop_lifecycle")
+    cli = subprocess.run(
+        ["scoop_lifecycle", "--state", "/scoop_arm_driver", "--timeout", "30"],
+        env=dict(os.environ), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert cli.returncode == 0 and cli.stdout.strip() == "/scoop_arm_driver: active", cli
+    cli = subprocess.run(
+        ["scoop_lifecycle", "--activate", "/nobody_here", "--timeout", "1"],
+        env=dict(os.environ), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert cli.returncode == 3 and "/nobody_here: no /nobody_here/get_state" in cli.stdout, cli
+    assert g.alive("scoop_lifecycle")

@@ -27,7 +27,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from scoop_bringup.testing import call, get_result, send_goal, wait_for_action, wait_for_service
+from scoop_bringup.testing import activate, call, get_result, send_goal, wait_for_action, wait_for_service
 from scoop_description.transforms import matrix_from_pose7, rotation_angle
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopAction, ScoopGroundTruth, ScoopTrajectory
@@ -94,6 +94,7 @@ def _start(graph, ros_node):
     assert res.error_code == ResetTerrain.Response.SUCCESS, res.error_msg
     plan = wait_for_service(ros_node, PlanScoopTrajectory, "/scoop_trajectory/plan", timeout=120)
     execute = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=120)
+    activate(ros_node)  # a lifecycle node: it executes nothing until activated
     params = wait_for_service(ros_node, GetParameters, "/cartesian_compliance_controller/get_parameters", 60)
     return plan, execute, params
 

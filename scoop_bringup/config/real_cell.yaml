@@ -82,6 +82,15 @@ nodes:
     respawn: true
     respawn_delay: 1.0
     max_restarts: 5
+  - package: scoop_bringup
+    executable: lifecycle_node    # the driver is a lifecycle node: it commands nothing until activated
+    name: scoop_lifecycle
+    parameters:
+      - {node_names: [/scoop_arm_driver]}   # configured and activated at start, and again after a respawn
+    required: false
+    respawn: true
+    respawn_delay: 1.0
+    max_restarts: 5
   - package: scoop_planner
     executable: mission_node
     name: scoop_mission

@@ -10,7 +10,8 @@ Loaded by the repository's root ``conftest.py``. Fixtures:
 - ``ros_node``: an rclpy node in the test's domain, spun by a background executor.
 
 Helpers: :func:`wait_for_service`, :func:`wait_for_action`, :func:`wait_for_topic`, :func:`wait_for_node`,
-:func:`call`, :func:`send_goal`, :func:`get_result`, :func:`receive`.
+:func:`call`, :func:`send_goal`, :func:`get_result`, :func:`receive`; :func:`activate` brings a
+managed node (the arm driver) up, :func:`lifecycle_state` reads its state.
 """
 
 from __future__ import annotations
@@ -274,6 +275,30 @@ def receive(node, msg_type, topic: str, timeout: float = 30.0, qos: Any = 10, co
     finally:
         node.destroy_subscription(sub)
     return got[0] if count == 1 else got
+
+
+def activate(node, name: str = "/scoop_arm_driver", timeout: float = 60.0) -> list[str]:
+    """Configure and activate a managed (lifecycle) node as the graph's ``scoop_lifecycle`` does
+    (waits up to ``timeout`` s for its services and each transition); returns the states and
+    transitions passed. Raises ``scoop_bringup.lifecycle.LifecycleError``."""
+    from scoop_bringup.lifecycle_node import LifecycleClient
+
+    client = LifecycleClient(node, name)
+    try:
+        return client.bring_up(timeout)
+    finally:
+        client.destroy()
+
+
+def lifecycle_state(node, name: str = "/scoop_arm_driver", timeout: float = 30.0) -> str:
+    """The lifecycle state label (``unconfigured``, ``inactive``, ``active``, ...) of a managed node."""
+    from scoop_bringup.lifecycle_node import LifecycleClient
+
+    client = LifecycleClient(node, name)
+    try:
+        return client.state(timeout)[1]
+    finally:
+        client.destroy()
 
 
 def sim_mission_nodes(record_dir) -> tuple[list[dict], str]:

@@ -480,9 +480,37 @@ class RosPorts:
         return report
 
     def _run_trajectory(self, plan: Any, stiffness: int, max_force: float | None = None) -> ExecutionReport:
+        """Run one trajectory on the arm driver; its report.
+
+        A driver that answers NOT_ACTIVE (a lifecycle node not activated yet: a respawned
+        driver before the graph's scoop_lifecycle brings it up again) moved nothing: the goal
+        is sent again with backoff for ``wait_for_server`` s, then StageError(EXECUTION_FAILED)
+        with the driver's sentence."""
+        not_active = ExecuteScoop.Result.NOT_ACTIVE
+        wait = self.config.wait_for_server
+
+        def gave_up(answer: tuple[ExecutionReport, int]) -> StageError:
+            return StageError(
+                MissionCode.EXECUTION_FAILED,
+                f"the arm driver stayed not active for {wait:g} s: {answer[0].message}",
+            )
+
+        report, _ = retry_while_busy(
+            lambda _left: self._run_trajectory_once(plan, stiffness, max_force),
+            lambda answer: answer[1] == not_active,
+            wait,
+            self.stop,
+            gave_up,
+        )
+        return report
+
+    def _run_trajectory_once(
+        self, plan: Any, stiffness: int, max_force: float | None
+    ) -> tuple[ExecutionReport, int]:
+        """One goal: its report and the driver's result code (-1 when no result came)."""
         cfg = self.config
         if not self._execute.wait_for_server(timeout_sec=cfg.wait_for_server):
-            return ExecutionReport(False, False, f"action {cfg.execute} is not available")
+            return ExecutionReport(False, False, f"action {cfg.execute} is not available"), -1
         goal = ExecuteScoop.Goal()
         goal.trajectory = plan
         goal.stiffness = int(stiffness)
@@ -520,9 +548,9 @@ class RosPorts:
         if handle is None:
             return ExecutionReport(
                 False, False, f"{cfg.execute} did not answer the goal within {GOAL_ANSWER_TIMEOUT:g} s"
-            )
+            ), -1
         if not handle.accepted:
-            return ExecutionReport(False, False, f"{cfg.execute} rejected the scoop goal")
+            return ExecutionReport(False, False, f"{cfg.execute} rejected the scoop goal"), -1
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False
@@ -546,24 +574,25 @@ class RosPorts:
                     handle.cancel_goal_async()
                 return ExecutionReport(
                     False, True, f"{cfg.execute} did not finish within {cfg.execute_timeout:g} s"
-                )
+                ), -1
         if result_future.result().status == GoalStatus.STATUS_UNKNOWN:  # followed by id: never accepted
             return ExecutionReport(
                 False, False, f"{cfg.execute} holds no such goal: the scoop was not executed"
-            )
+            ), -1
         res = result_future.result().result
         if cancelled:
             raise StageError(
                 MissionCode.CANCELED, "cancelled during the scoop; the arm driver retracted the arm"
             )
         if res.error_code == ExecuteScoop.Result.SUCCESS:
-            return ExecutionReport(True, True, "")
+            return ExecutionReport(True, True, ""), int(res.error_code)
         scooped = res.error_code in _EXEC_SCOOPED or res.error_code == ExecuteScoop.Result.CANCELED
         in_soil = met_the_terrain(res.error_code, phases[0])
         where = PHASE_NAMES.get(phases[0], "before any feedback")
-        return ExecutionReport(
+        report = ExecutionReport(
             False, scooped, f"code {res.error_code} in {where}: {res.error_msg}", in_soil=in_soil
         )
+        return report, int(res.error_code)
 
     def measure(self) -> float:
         req = MeasureVolume.Request()
