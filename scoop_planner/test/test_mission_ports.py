@@ -180,3 +180,26 @@ def test_a_force_limit_on_the_approach_met_the_terrain_other_approach_aborts_did
     assert not met_the_terrain(R.TRACKING_ERROR, P.PHASE_APPROACH)
     assert met_the_terrain(R.TRACKING_ERROR, P.PHASE_PENETRATE)
     assert met_the_terrain(R.FORCE_LIMIT, P.PHASE_DRAG)
+
+
+def test_a_driver_not_active_yet_is_asked_again_then_named():
+    """The arm driver (a lifecycle node) answers NOT_ACTIVE until scoop_lifecycle activates it (a
+    respawned driver serves before it is active): the goal is sent again; a driver that stays
+    inactive for wait_for_server s fails the stage with its sentence."""
+    from scoop_planner.mission import ExecutionReport
+
+    R = ExecuteScoop.Result
+    inactive = (
+        ExecutionReport(False, False, "code 7 in before any feedback: the arm driver is inactive"),
+        R.NOT_ACTIVE,
+    )
+    answers = iter([inactive, inactive, (ExecutionReport(True, True, ""), R.SUCCESS)])
+    ports = _ports(_RespawningServer())
+    ports._run_trajectory_once = lambda plan, stiffness, max_force: next(answers)
+    assert ports._run_trajectory("plan", 1).ok
+    ports.config = type(ports.config)(wait_for_server=0.5)
+    ports._run_trajectory_once = lambda plan, stiffness, max_force: inactive
+    with pytest.raises(StageError) as err:
+        ports._run_trajectory("plan", 1)
+    assert err.value.code == MissionCode.EXECUTION_FAILED
+    assert "stayed not active for 0.5 s" in str(err.value) and "the arm driver is inactive" in str(err.value)
