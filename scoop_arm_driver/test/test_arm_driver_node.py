@@ -522,3 +522,27 @@ def test_the_graphs_lifecycle_manager_activates_the_driver_and_again_after_a_res
     )  # fmt: skip
     assert cli.returncode == 3 and "/nobody_here: no /nobody_here/get_state" in cli.stdout, cli
     assert g.alive("scoop_lifecycle")
+
+
+def test_a_one_shot_scoop_lifecycle_entry_activates_the_driver_and_its_exit_ends_no_graph(graph, ros_node):
+    """The command as a graph entry (non-required, no respawn): it activates the driver and exits
+    0; the supervisor reports the exit and the graph goes on (only a required node ends it)."""
+    from scoop_bringup.testing import lifecycle_state
+
+    g = graph.start(
+        [
+            {"package": "scoop_arm_driver", "executable": "arm_driver_node", "name": "scoop_arm_driver",
+             "required": True},
+            {"package": "scoop_bringup", "executable": "scoop_lifecycle", "name": "scoop_lifecycle_once",
+             "arguments": ["--activate", "/scoop_arm_driver", "--timeout", "60"]},
+        ]
+    )  # fmt: skip
+    ended: list[int] = []
+    g.supervisor.watch(on_exit=ended.append)
+    assert g.wait_exit("scoop_lifecycle_once", timeout=120) == 0, g.output("scoop_lifecycle_once")
+    assert "/scoop_arm_driver: unconfigured -> configure -> inactive -> activate -> active" in g.output(
+        "scoop_lifecycle_once"
+    )
+    assert lifecycle_state(ros_node) == "active"
+    time.sleep(1.0)  # five looks of the supervisor
+    assert not ended and g.alive("scoop_arm_driver")

@@ -22,6 +22,10 @@ A node that must finish work after SIGINT (the arm driver retracts a running sco
 spinning ends when it is set, and the executor keeps spinning while ``drain()`` is true, at
 most ``drain_timeout`` s more, so the work can still receive messages.
 
+A lifecycle node (``rclpy.lifecycle.LifecycleNode``: the arm driver) runs here as any other:
+its ``~/change_state`` and ``~/get_state`` services are served by the same executor; it passes
+``on_stop`` to take itself to the finalized state once spinning (and the drain) ended.
+
 A node whose construction fails on its configuration (a :class:`ParameterError`, or an error
 type in ``startup_errors``) is not a crash: its one-line reason goes to stderr and the
 process exits with code 2.
