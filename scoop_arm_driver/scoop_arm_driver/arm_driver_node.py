@@ -71,6 +71,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from lifecycle_msgs.msg import Transition
 from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
@@ -385,7 +386,9 @@ class ArmDriverNode(LifecycleNode):
     async def _on_change_state(self, request, response):
         """rclpy's ~/change_state callback, after a running scoop retracted if the transition
         leaves the active state (deactivate, shutdown): the node stays active, commanding,
-        until the arm is out; then the transition runs (on_deactivate, on_shutdown)."""
+        until the arm is out; then the transition runs (on_deactivate, on_shutdown). A
+        transition the current state does not have answers success false (rclpy's own handler
+        raises for an unknown id, which would end the node)."""
         t = request.transition
         leaves = t.id in LEAVE_ACTIVE or t.label in LEAVE_ACTIVE_LABELS
         running = self._running
@@ -398,7 +401,14 @@ class ArmDriverNode(LifecycleNode):
                 await running
             except Exception:  # the scoop's failure is its own result's business
                 pass
-        return self._change_state(request, response)
+        try:
+            return self._change_state(request, response)
+        except RCLError as exc:  # a transition the state does not have (by id): rclpy raises, the node lives
+            self.get_logger().warn(
+                f"change_state {t.label or t.id} refused in state {self.lifecycle_state}: {exc}"
+            )
+            response.success = False
+            return response
 
     def finalize(self) -> None:
         """Shut the node down (lifecycle state finalized) unless it already is; the process's end."""

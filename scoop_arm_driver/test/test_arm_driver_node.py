@@ -375,7 +375,7 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
 
 # -- the lifecycle -------------------------------------------------------------------------------
 class TargetLog:
-    """Records the target_frame messages the controller receives (arrival time, z)."""
+    """Records the target_frame messages the controller receives (their stamps, wall s, and z)."""
 
     def __init__(self, node) -> None:
         self.rows: list[tuple[float, float]] = []
@@ -385,10 +385,12 @@ class TargetLog:
         )
 
     def _on(self, msg: PoseStamped) -> None:
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec  # the driver's wall clock
         with self._lock:
-            self.rows.append((time.monotonic(), msg.pose.position.z))
+            self.rows.append((stamp, msg.pose.position.z))
 
     def since(self, t0: float) -> np.ndarray:
+        """z of the targets stamped at or after ``t0`` (wall s, time.time())."""
         with self._lock:
             return np.array([z for t, z in self.rows if t >= t0])
 
@@ -440,6 +442,8 @@ def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivat
     targets = TargetLog(ros_node)
     log = PoseLog(ros_node)
     assert lifecycle_state(ros_node) == "unconfigured"
+    assert not _change_state(ros_node, Transition.TRANSITION_ACTIVATE)  # not from unconfigured: refused
+    assert lifecycle_state(ros_node) == "unconfigured"
     for state, move in (("unconfigured", Transition.TRANSITION_CONFIGURE), ("inactive", None)):
         res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 30)
         assert res.status == GoalStatus.STATUS_ABORTED and res.result.error_code == R.NOT_ACTIVE
@@ -458,21 +462,21 @@ def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivat
 
     handle = _send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT))
     time.sleep(2.0)  # on the way down (the dip's bottom is at 4 s)
-    t_request = time.monotonic()
+    t_request = time.time()
     assert _change_state(ros_node, Transition.TRANSITION_DEACTIVATE)  # answered once retracted
-    t_answer = time.monotonic()
+    t_answer = time.time()
     res = get_result(handle, 30)
     assert res.status == GoalStatus.STATUS_ABORTED and res.result.error_code == R.DEACTIVATED
     assert "deactivated mid-scoop" in res.result.error_msg and "the arm was retracted" in res.result.error_msg
     assert res.result.duration < 7.0  # stopped, not run to the end of the 8 s dip
     assert lifecycle_state(ros_node) == "inactive"
+    time.sleep(1.0)  # every target sent has arrived (a loaded machine delivers late)
     # the targets since the request: the scoop's last ones down to where it stopped, then the
     # retraction 0.1 m straight up from the measured pose there
     retract = targets.since(t_request)
     assert retract.size > 10 and retract.max() - retract.min() == pytest.approx(0.1, abs=0.02)
     assert log.now() == pytest.approx(retract.max(), abs=0.01)  # the arm followed it
-    time.sleep(1.0)
-    assert targets.since(t_answer + 0.5).size == 0, "targets after the driver reported inactive"
+    assert targets.since(t_answer).size == 0, "targets sent after the driver reported inactive"
     res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 30)
     assert res.result.error_code == R.NOT_ACTIVE and "is inactive" in res.result.error_msg
     assert g.alive("scoop_arm_driver")
