@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "scoop_launch = scoop_bringup.launch_cli:main",
+            "scoop_dds_profile = scoop_bringup.dds_profile:main",
             "scoop_run = scoop_bringup.run_cli:main",
             "echo_node = scoop_bringup.echo_node:main",
             "foxglove_bridge_node = scoop_bringup.foxglove_bridge_node:main",

@@ -244,6 +244,35 @@ def load_graph(
     return specs
 
 
+def node_names(text: str) -> list[str]:
+    """``--only scoop_sim,scoop_tf``: the comma-separated node labels, each once, in order."""
+    names = list(dict.fromkeys(t for t in (s.strip() for s in text.split(",")) if t))
+    if not names:
+        raise BringupError("give at least one node name (comma-separated, like scoop_sim,scoop_tf)")
+    return names
+
+
+def select_nodes(
+    specs: list[NodeSpec], only: list[str] | None = None, exclude: list[str] | None = None
+) -> list[NodeSpec]:
+    """The part of a graph one computer runs: the nodes named in ``only`` (None: all), less those
+    in ``exclude``, in file order. A node is named by its label (``name``, else its executable).
+
+    Running ``--only X`` on one computer and ``--exclude X`` on the other starts every node of
+    the graph exactly once, whatever else the file holds. BringupError if a name is not a node
+    of the graph (a typo would silently leave a node out on both computers), or if nothing is left.
+    """
+    labels = [s.label for s in specs]
+    for option, names in (("--only", only), ("--exclude", exclude)):
+        unknown = [n for n in names or [] if n not in labels]
+        if unknown:
+            raise BringupError(f"{option}: {unknown} are not nodes of this graph; its nodes are {labels}")
+    chosen = [s for s in specs if (only is None or s.label in only) and s.label not in (exclude or [])]
+    if not chosen:
+        raise BringupError(f"--only/--exclude leave no node of this graph to start (its nodes are {labels})")
+    return chosen
+
+
 def executable_path(package: str, executable: str) -> pathlib.Path:
     """Where ``ros2 run PACKAGE EXECUTABLE`` finds the program: ``<prefix>/lib/<package>/<exe>``."""
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix

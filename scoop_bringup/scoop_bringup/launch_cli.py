@@ -6,9 +6,10 @@ import argparse
 import os
 import sys
 
+from scoop_bringup.dds_profile import add_network_arguments, profile_from_args, write_profile
 from scoop_bringup.errors import BringupError
 from scoop_bringup.foxglove_bridge import BRIDGE_GRAPH, DEFAULT_PORT
-from scoop_bringup.graph_spec import NodeSpec, load_graph, shell_command
+from scoop_bringup.graph_spec import NodeSpec, load_graph, node_names, select_nodes, shell_command
 from scoop_bringup.supervisor import (
     DEFAULT_DOMAIN_ID,
     MAX_DOMAIN_ID,
@@ -73,6 +74,39 @@ def with_foxglove(specs: list[NodeSpec], port: int | None) -> list[NodeSpec]:
     return specs + [s for s in bridge if (s.namespace, s.label) not in names]
 
 
+def _node_names_arg(text: str) -> list[str]:
+    try:
+        return node_names(text)
+    except BringupError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+_node_names_arg.__name__ = "node list"
+
+
+def add_split_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--only``/``--exclude`` and the network options: this computer's part of a split graph."""
+    group = parser.add_argument_group(
+        "part of a graph",
+        "start only some nodes of the graph here: --only X on one computer and --exclude X on the "
+        "other start each node once",
+    )
+    group.add_argument(
+        "--only", type=_node_names_arg, default=None, metavar="NODE,...", help="start only these nodes"
+    )
+    group.add_argument(
+        "--exclude", type=_node_names_arg, default=None, metavar="NODE,...", help="start all but these nodes"
+    )
+    add_network_arguments(parser)
+
+
+def graph_part(specs: list[NodeSpec], args: argparse.Namespace) -> list[NodeSpec]:
+    """The nodes of ``specs`` that ``--only``/``--exclude`` leave to this computer."""
+    if args.only is None and args.exclude is None:
+        return specs
+    return select_nodes(specs, args.only, args.exclude)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="scoop_launch",
@@ -87,29 +121,42 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--list", action="store_true", help="print the command lines and exit")
     add_foxglove_argument(parser)
+    add_split_arguments(parser)
     args = parser.parse_args(argv)
     if args.domain_id is None:
         try:
             args.domain_id = domain_id_arg(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
         except argparse.ArgumentTypeError as exc:
             parser.error(f"$ROS_DOMAIN_ID: {exc}")
+    profile = None
     try:
-        specs = with_foxglove(load_graph(resolve_graph(args.graph)), args.foxglove)
-        env = graph_environment(args.domain_id)
-        supervisor = Supervisor(specs, env)
+        specs = with_foxglove(graph_part(load_graph(resolve_graph(args.graph)), args), args.foxglove)
+        xml = profile_from_args(args)
         if args.list:
             for spec in specs:
                 print(shell_command(spec))
             return 0
+        profile = write_profile(xml) if xml is not None else None
+        env = graph_environment(args.domain_id, profile=profile)
+        supervisor = Supervisor(specs, env)
     except (BringupError, ValueError) as exc:
         print(f"scoop_launch: {exc}", file=sys.stderr)
         return 2
-    print(
-        f"[launch] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={args.domain_id} "
-        f"(Fast DDS profile {env.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'default')})",
-        flush=True,
-    )
-    return main_loop(supervisor)
+    try:
+        print(
+            f"[launch] graph {args.graph}: {len(specs)} nodes in ROS_DOMAIN_ID={args.domain_id} "
+            f"(Fast DDS profile {env.get('FASTRTPS_DEFAULT_PROFILES_FILE', 'default')})",
+            flush=True,
+        )
+        if profile is not None:
+            print(
+                f"[launch] across computers: unicast UDP on {args.interface} to peers {','.join(args.peers)}",
+                flush=True,
+            )
+        return main_loop(supervisor)
+    finally:
+        if profile is not None:
+            os.unlink(profile)
 
 
 if __name__ == "__main__":

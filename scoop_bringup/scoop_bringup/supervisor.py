@@ -56,18 +56,25 @@ def loopback_profile() -> str:
     return path
 
 
-def graph_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+def graph_environment(
+    domain_id: int, base: Mapping[str, str] | None = None, profile: str | None = None
+) -> dict[str, str]:
     """The environment of a graph's processes: isolated domain, loopback-only discovery, no SHM.
 
     Unless the caller chose a Fast DDS profile or a discovery range of their own, the graph
     uses ``config/fastdds_loopback.xml`` (UDP on 127.0.0.1 only; see the file for why this
-    beats ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+    beats ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``). ``profile``: a Fast DDS profile file
+    that replaces whatever the environment chose (a graph split across computers: the
+    unicast-peers profile of ``scoop_bringup.dds_profile``).
     """
     if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
         raise ValueError(f"ROS_DOMAIN_ID must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
     env = dict(os.environ if base is None else base)
     env["ROS_DOMAIN_ID"] = str(int(domain_id))
-    if (
+    if profile is not None:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = os.path.abspath(profile)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # LOCALHOST would ignore the profile
+    elif (
         "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
         and env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET") == "SUBNET"
     ):

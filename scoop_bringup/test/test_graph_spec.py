@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from scoop_bringup.errors import BringupError
-from scoop_bringup.graph_spec import command_line, inline_parameter_file, load_graph
+from scoop_bringup.graph_spec import command_line, inline_parameter_file, load_graph, node_names, select_nodes
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
 
@@ -160,3 +160,51 @@ def test_list_prints_inline_parameters(capsys):
     assert scorer[-2:] == ["-p", "num_threads:=2"]
     volume = next(line for line in lines if "volume_node" in line)
     assert "-p opening.x_min:=-0.11" in volume
+
+
+ARM_PC = {
+    "sim_mission": ["scoop_sim", "scoop_arm_driver", "scoop_tf"],
+    "real_cell": ["scoop_arm_driver", "scoop_tf"],
+}
+
+
+@pytest.mark.parametrize("graph", sorted(ARM_PC))
+def test_only_here_and_exclude_there_start_every_node_once(graph):
+    """The README's split: the arm PC runs --only ARM, the perception PC --exclude ARM."""
+    specs = load_graph(CONFIG / f"{graph}.yaml")
+    arm = select_nodes(specs, only=ARM_PC[graph])
+    perception = select_nodes(specs, exclude=ARM_PC[graph])
+    assert sorted(s.label for s in arm) == sorted(ARM_PC[graph])
+    assert sorted(s.label for s in arm + perception) == sorted(s.label for s in specs)
+    assert [s.label for s in perception] == [s.label for s in specs if s.label not in ARM_PC[graph]]
+    assert "scoop_mission" in {s.label for s in perception}
+
+
+def test_unknown_or_empty_selections_are_refused_naming_the_graphs_nodes():
+    specs = load_graph(CONFIG / "sim_mission.yaml")
+    with pytest.raises(
+        BringupError, match=r"--only: \['scoop_simm'\] are not nodes of this graph.*scoop_sim"
+    ):
+        select_nodes(specs, only=["scoop_simm"])
+    with pytest.raises(BringupError, match="--exclude"):
+        select_nodes(specs, exclude=["arm_driver_node"])  # an executable, not the node's label
+    with pytest.raises(BringupError, match="leave no node"):
+        select_nodes(specs, only=["scoop_sim"], exclude=["scoop_sim"])
+    assert node_names(" scoop_sim,,scoop_tf ,scoop_sim") == ["scoop_sim", "scoop_tf"]
+    with pytest.raises(BringupError, match="at least one node"):
+        node_names(",")
+
+
+def test_launch_lists_only_its_part_and_checks_the_network_options(capsys):
+    from scoop_bringup.launch_cli import main
+
+    assert main(["sim_mission", "--list", "--only", "scoop_sim,scoop_tf"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and "sim_node" in lines[0] and "tf_node" in lines[1]
+    assert main(["sim_mission", "--list", "--only", "scoop_tff"]) == 2
+    assert "not nodes of this graph" in capsys.readouterr().err
+    assert main(["sim_mission", "--list", "--interface", "10.0.0.1"]) == 2
+    assert "--interface and --peers go together" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["sim_mission", "--list", "--interface", "127.0.0.1", "--peers", "10.0.0.2"])
+    assert "loopback" in capsys.readouterr().err

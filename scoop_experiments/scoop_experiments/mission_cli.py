@@ -14,10 +14,17 @@ predicted and measured volume of each attempt), ``result.json`` and the mission'
     scoop_mission [--terrain peanuts-slate-shredded|gravel-cardboard|test] [--seed 2] [--threshold B]
                   [--budget 20] [--policy auto|codega-ucb|greedy|vol-max|random]
                   [--out runs/mission-...] [--no-graph] [--domain-id N] [--keep-terrain]
-                  [--foxglove [PORT]]
+                  [--foxglove [PORT]] [--only NODE,... | --exclude NODE,...]
+                  [--interface ADDR --peers ADDR,... [--max-participants N]]
 
 With ``--keep-terrain`` it resets nothing and scoops the tray as it is: the real cell, where
 no /scoop_sim/reset_terrain exists (``--no-graph`` against ``scoop_launch real_cell``).
+
+Across computers (scoop_bringup's README, "Two computers"): ``--only``/``--exclude`` start
+part of the graph here, and ``--interface``/``--peers`` put this command and its nodes on
+unicast UDP to the other computers (a generated Fast DDS profile, saved as
+``fastdds_peers.xml`` under ``--out``) in ``--domain-id`` (default $ROS_DOMAIN_ID or 42, as
+``scoop_launch``, which the other computer runs).
 """
 
 from __future__ import annotations
@@ -35,8 +42,16 @@ import numpy as np
 import yaml
 from action_msgs.msg import GoalStatus
 
+from scoop_bringup.dds_profile import profile_from_args, write_profile
+from scoop_bringup.errors import BringupError
 from scoop_bringup.graph_spec import load_graph
-from scoop_bringup.launch_cli import add_foxglove_argument, resolve_graph, with_foxglove
+from scoop_bringup.launch_cli import (
+    add_foxglove_argument,
+    add_split_arguments,
+    graph_part,
+    resolve_graph,
+    with_foxglove,
+)
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, Supervisor, graph_environment
 from scoop_experiments.terrains import DEFAULT_MISSION_TERRAIN, TERRAIN_CHOICES, mission_terrain
 from scoop_model.cli_args import finite_or_none, float_in, int_in
@@ -283,6 +298,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--graph", default="sim_mission", help="graph file or scoop_bringup graph name")
     ap.add_argument("--no-graph", action="store_true", help="use a graph that is already running")
     add_foxglove_argument(ap)
+    add_split_arguments(ap)
     ap.add_argument(
         "--keep-terrain",
         action="store_true",
@@ -292,8 +308,8 @@ def parser() -> argparse.ArgumentParser:
         "--domain-id",
         type=int_in(0, MAX_DOMAIN_ID),
         default=None,
-        help=f"ROS_DOMAIN_ID (default: a free-ish one; with --no-graph $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID}, "
-        "as scoop_launch)",
+        help=f"ROS_DOMAIN_ID (default: a free-ish one; with --no-graph or --peers $ROS_DOMAIN_ID or "
+        f"{DEFAULT_DOMAIN_ID}, as scoop_launch)",
     )
     ap.add_argument(
         "--terrain",
@@ -349,13 +365,14 @@ def parser() -> argparse.ArgumentParser:
 
 
 def mission_domain(args: argparse.Namespace, environ: dict[str, str] | None = None) -> int:
-    """The ROS domain: --domain-id; with --no-graph the running graph's ($ROS_DOMAIN_ID, as
-    scoop_launch); else one picked from the pid for the graph this command starts."""
+    """The ROS domain: --domain-id; with --no-graph the running graph's, with --peers the other
+    computers' ($ROS_DOMAIN_ID, as scoop_launch); else one picked from the pid for the graph this
+    command starts."""
 
     env = os.environ if environ is None else environ
     if args.domain_id is not None:
         return args.domain_id
-    if args.no_graph:
+    if args.no_graph or getattr(args, "peers", None) is not None:
         return int(env.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
     return 100 + os.getpid() % 100
 
@@ -367,6 +384,13 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(
             "--foxglove starts the bridge with the graph; beside a running one: scoop_launch foxglove_bridge"
         )
+    if args.no_graph and (args.only is not None or args.exclude is not None):
+        ap.error("--only/--exclude choose which nodes of the graph to start; --no-graph starts none")
+    try:
+        profile_xml = profile_from_args(args)
+        specs = [] if args.no_graph else graph_part(load_graph(resolve_graph(args.graph)), args)
+    except BringupError as exc:
+        ap.error(str(exc))
 
     try:
         domain = mission_domain(args)
@@ -390,15 +414,18 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     args.threshold = threshold
 
+    profile = None if profile_xml is None else write_profile(profile_xml, out / "fastdds_peers.xml")
     supervisor = None
     if not args.no_graph:
-        specs = with_foxglove(load_graph(resolve_graph(args.graph)), args.foxglove)
+        specs = with_foxglove(specs, args.foxglove)
         for spec in specs:
             if spec.executable == "mission_node":
                 spec.parameters["record_dir"] = str(out / "records")
         logfile = open(out / "graph.log", "w")
         supervisor = Supervisor(
-            specs, graph_environment(domain), log=lambda line: (logfile.write(line + "\n"), logfile.flush())
+            specs,
+            graph_environment(domain, profile=profile),
+            log=lambda line: (logfile.write(line + "\n"), logfile.flush()),
         )
         supervisor.start()
         supervisor.watch()  # reports exits, respawns the nodes the graph file says to
@@ -410,7 +437,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"[mission] Foxglove: open ws://127.0.0.1:{args.foxglove} in the app "
                 "(layout: scoop_bringup/config/foxglove_layout.json)"
             )
-    for k, v in graph_environment(domain).items():  # the domain and discovery of the graph's nodes
+    if profile is not None:
+        print(
+            f"[mission] across computers: unicast UDP on {args.interface} to peers {','.join(args.peers)} "
+            f"(Fast DDS profile {profile})"
+        )
+    for k, v in graph_environment(domain, profile=profile).items():  # the graph's domain and discovery
         if k.startswith(("ROS_", "FASTRTPS_", "FASTDDS_", "RMW_")):
             os.environ[k] = v
     if not args.mission_id:  # named here, so the mission can be resumed if its node dies

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import pytest
 
@@ -32,6 +33,10 @@ from scoop_experiments.mission_cli import main, mission_domain, parser
         ["--mission-id", "../../etc/passwd"],
         ["--foxglove", "70000"],
         ["--foxglove", "ws"],
+        ["--interface", "127.0.0.1"],
+        ["--peers", "perception-pc"],
+        ["--only", ","],
+        ["--max-participants", "0"],
     ],
 )
 def test_a_bad_value_exits_2_with_one_sentence_before_any_side_effect(flags, tmp_path, capsys, monkeypatch):
@@ -58,6 +63,44 @@ def test_no_graph_uses_the_running_graphs_domain():
     assert mission_domain(ap.parse_args(["--no-graph"]), {"ROS_DOMAIN_ID": "17"}) == 17
     assert mission_domain(ap.parse_args(["--no-graph"]), {}) == 42  # scoop_launch's default
     assert mission_domain(ap.parse_args(["--no-graph", "--domain-id", "5"]), {"ROS_DOMAIN_ID": "17"}) == 5
+
+
+def test_split_graph_options_are_checked_before_anything_starts(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(mission_cli, "_run", lambda *a: pytest.fail("started"))
+    out = tmp_path / "out"
+    for flags, message in [
+        (["--no-graph", "--only", "scoop_sim"], "--no-graph starts none"),
+        (["--interface", "10.0.0.2"], "--interface and --peers go together"),
+        (["--exclude", "scoop_simm"], "not nodes of this graph"),
+    ]:
+        with pytest.raises(SystemExit) as exit_:
+            main([*flags, "--threshold", "1e-5", "--out", str(out)])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err, flags
+        assert not out.exists()
+
+
+def test_across_computers_the_mission_talks_through_the_peers_profile(tmp_path, monkeypatch):
+    """--interface/--peers: the domain is the other computer's, and this process's own DDS
+    participant (and the graph's) use the unicast profile, not the loopback one."""
+    ap = parser()
+    peers = ["--interface", "10.0.0.2", "--peers", "10.0.0.1"]
+    assert mission_domain(ap.parse_args(peers), {"ROS_DOMAIN_ID": "17"}) == 17
+    assert mission_domain(ap.parse_args(peers), {}) == 42  # scoop_launch's default, on the arm PC
+    for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, os.environ.get(key, ""))  # main exports the graph's; restored after
+    seen = {}
+    monkeypatch.setattr(
+        mission_cli,
+        "_run",
+        lambda args, out, domain, sup: seen.update(domain=domain, env=dict(os.environ)) or 0,
+    )
+    out = tmp_path / "out"
+    flags = ["--no-graph", *peers, "--domain-id", "9", "--threshold", "1e-5", "--policy", "vol-max"]
+    assert main([*flags, "--out", str(out)]) == 0
+    profile = out / "fastdds_peers.xml"
+    assert seen["env"]["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(profile)
+    assert seen["domain"] == 9 and seen["env"]["ROS_DOMAIN_ID"] == "9"
+    assert "<address>10.0.0.2</address>" in profile.read_text()
 
 
 def test_good_values_parse():
