@@ -3,7 +3,9 @@
 For machines with a full ROS 2 install (launch and launch_ros). It reads the same graph
 YAML files as ``scoop_launch`` (scoop_bringup/config/*.yaml, or any path) through the
 same parser, so the two ways of starting a graph never drift apart. ``foxglove:=8765`` adds
-the Foxglove bridge (``config/foxglove_bridge.yaml``), as ``scoop_launch --foxglove`` does.
+the Foxglove bridge (``config/foxglove_bridge.yaml``), as ``scoop_launch --foxglove`` does;
+``only:=a,b`` / ``exclude:=a,b`` start part of the graph, as ``scoop_launch --only/--exclude``
+(for a graph across computers export the profile of ``scoop_dds_profile`` first).
 """
 
 from launch import LaunchDescription
@@ -11,16 +13,19 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from scoop_bringup.graph_spec import inline_parameter_file, load_graph
+from scoop_bringup.graph_spec import inline_parameter_file, load_graph, node_names, select_nodes
 from scoop_bringup.launch_cli import port_arg, resolve_graph, with_foxglove
 
 
 def _nodes(context, *args, **kwargs):
     foxglove = LaunchConfiguration("foxglove").perform(context)
-    specs = with_foxglove(
-        load_graph(resolve_graph(LaunchConfiguration("graph").perform(context))),
-        port_arg(foxglove) if foxglove else None,
-    )
+    only, exclude = (LaunchConfiguration(k).perform(context) for k in ("only", "exclude"))
+    specs = load_graph(resolve_graph(LaunchConfiguration("graph").perform(context)))
+    if only or exclude:
+        specs = select_nodes(
+            specs, node_names(only) if only else None, node_names(exclude) if exclude else None
+        )
+    specs = with_foxglove(specs, port_arg(foxglove) if foxglove else None)
     actions = []
     for spec in specs:
         params = list(spec.parameter_files)
@@ -57,6 +62,12 @@ def generate_launch_description() -> LaunchDescription:
                 "foxglove",
                 default_value="",
                 description="a TCP port (8765): also start the Foxglove bridge on ws://127.0.0.1:PORT; empty: no bridge",
+            ),
+            DeclareLaunchArgument(
+                "only", default_value="", description="comma-separated node names: start only these"
+            ),
+            DeclareLaunchArgument(
+                "exclude", default_value="", description="comma-separated node names: start all but these"
             ),
             OpaqueFunction(function=_nodes),
         ]
