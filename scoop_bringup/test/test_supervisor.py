@@ -50,6 +50,18 @@ def test_environment_isolates_domain_and_discovery():
         graph_environment(500)
 
 
+def test_a_profile_given_replaces_the_environments():
+    """--interface/--peers: the generated profile wins over an exported one and over LOCALHOST."""
+    base = {
+        "FASTRTPS_DEFAULT_PROFILES_FILE": "/x/fastdds_loopback.xml",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+    env = graph_environment(17, base=base, profile="peers.xml")
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(pathlib.Path("peers.xml").resolve())
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET" and env["ROS_DOMAIN_ID"] == "17"
+    assert graph_environment(17, base=base)["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/x/fastdds_loopback.xml"
+
+
 def test_supervisor_reports_an_exited_node_and_stops_the_rest(tmp_path, ros_domain_id):
     lines: list[str] = []
     specs = load_graph(
