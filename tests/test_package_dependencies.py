@@ -26,10 +26,12 @@ PYTHON_PACKAGES = sorted(p.parent.name for p in ROOT.glob("scoop_*/setup.py"))
 # test harness of every package's graph tests, so it may use nothing above the interfaces.
 # scoop_node (the node shape: parameter specs, the main) sits at the bottom beside them.
 # tf2_msgs (the tf2 interfaces, built in the workspace: no wheel exists) is an interface
-# package beside scoop_msgs.
-BOTTOM = {"tf2_msgs", "scoop_msgs", "scoop_description", "scoop_node"}
+# package beside scoop_msgs, and so is controller_manager_msgs (ros2_control's controller manager
+# interfaces, the same way).
+BOTTOM = {"tf2_msgs", "controller_manager_msgs", "scoop_msgs", "scoop_description", "scoop_node"}
 LOWER = {
     "tf2_msgs": set(),
+    "controller_manager_msgs": set(),
     "scoop_msgs": set(),
     "scoop_description": set(),
     "scoop_node": set(),
@@ -64,7 +66,11 @@ KEYS = {
     "websockets": "python3-websockets",
     "yaml": "python3-yaml",
 }
-INTERFACE_PACKAGES = {"scoop_msgs", "tf2_msgs"}  # ament_cmake, rosidl: no Python of their own
+INTERFACE_PACKAGES = {
+    "scoop_msgs",
+    "tf2_msgs",
+    "controller_manager_msgs",
+}  # ament_cmake, rosidl: no Python of their own
 WORKSPACE = set(PYTHON_PACKAGES) | INTERFACE_PACKAGES
 ROS = {"action_msgs", "ament_index_python", "builtin_interfaces", "geometry_msgs", "launch", "launch_ros"}
 ROS |= {

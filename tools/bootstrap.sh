@@ -48,7 +48,7 @@ SETUP
 done
 
 # 3. colcon workspace (symlink install: Python edits need no rebuild).
-pkgs=(tf2_msgs scoop_msgs scoop_description scoop_node scoop_perception scoop_model scoop_planner scoop_arm_driver scoop_sim scoop_bringup scoop_experiments)
+pkgs=(tf2_msgs controller_manager_msgs scoop_msgs scoop_description scoop_node scoop_perception scoop_model scoop_planner scoop_arm_driver scoop_sim scoop_bringup scoop_experiments)
 build_hash=$( {
   echo "$lock_hash"
   for p in "${pkgs[@]}"; do
