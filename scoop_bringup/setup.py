@@ -33,6 +33,7 @@ setup(
             "tf_node = scoop_bringup.tf_node:main",
             "lifecycle_node = scoop_bringup.lifecycle_node:main",
             "scoop_lifecycle = scoop_bringup.lifecycle_node:cli_main",
+            "scoop_switch_controllers = scoop_bringup.switch_controllers_cli:main",
         ],
     },
 )

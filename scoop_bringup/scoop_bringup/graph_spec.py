@@ -18,6 +18,9 @@ A graph file is YAML::
         respawn: false              # optional: start the node again when it exits
         respawn_delay: 1.0          # optional: s to wait before each restart
         max_restarts: 5             # optional: restarts before it stays down (0..1000)
+        one_shot: false             # optional: a step that runs once and exits (as a launch
+                                    # file's spawner): neither required nor respawned; clients
+                                    # that start the graph wait for it to exit 0
         env: {KEY: value}           # optional: extra environment variables
 
 Everything is checked when the file is read, before any node starts, with the file's name
@@ -57,6 +60,7 @@ _NODE_KEYS = {
     "respawn",
     "respawn_delay",
     "max_restarts",
+    "one_shot",
     "env",
 }
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a ROS node name / namespace token
@@ -80,6 +84,7 @@ class NodeSpec:
     respawn: bool = False
     respawn_delay: float = 1.0  # s
     max_restarts: int = 5
+    one_shot: bool = False  # runs once and exits (0 = done); never required or respawned
     env: dict[str, str] = field(default_factory=dict)
 
     @property
@@ -205,6 +210,11 @@ def parse_node(entry: Any, base_dir: pathlib.Path, index: int) -> NodeSpec:
     spec.respawn = _flag(entry, "respawn", where)
     spec.respawn_delay = float(_number(entry, "respawn_delay", where, 1.0, 0.0, 3600.0, whole=False))
     spec.max_restarts = int(_number(entry, "max_restarts", where, 5, 0, MAX_RESTARTS_LIMIT, whole=True))
+    spec.one_shot = _flag(entry, "one_shot", where)
+    if spec.one_shot and (spec.required or spec.respawn):
+        raise BringupError(
+            f"{where} is a one_shot: it exits when done, so it can be neither required nor respawned"
+        )
     env = entry.get("env", {}) or {}
     if not isinstance(env, dict):
         raise BringupError(f"{where}.env must be a mapping")

@@ -281,6 +281,28 @@ class Supervisor:
         self._watcher = threading.Thread(target=run, name="graph-watch", daemon=True)
         self._watcher.start()
 
+    def wait_one_shots(self, timeout: float, stop_event: threading.Event | None = None) -> list[str]:
+        """Wait up to ``timeout`` s for the graph's ``one_shot`` entries (e.g. the controller
+        switch of sim_mission) to exit; returns a sentence for each that failed (its exit code
+        and last output line) or still runs; empty when every one exited 0."""
+        deadline = time.monotonic() + timeout
+        shots = [p for p in self.processes.values() if p.spec.one_shot]
+        while any(p.alive() for p in shots) and time.monotonic() < deadline:
+            if stop_event is not None and stop_event.is_set():
+                break
+            time.sleep(0.1)
+        problems = []
+        for proc in shots:
+            code = proc.popen.poll()
+            if code is not None and proc.reader is not None:
+                proc.reader.join(timeout=LOG_DRAIN_S)  # its last lines
+            last = proc.lines[-1] if proc.lines else "(no output)"
+            if code is None:
+                problems.append(f"{proc.label} has not finished after {timeout:g} s: {last}")
+            elif code != 0:
+                problems.append(f"{proc.label} exited with code {code}: {last}")
+        return problems
+
     # -- stopping ---------------------------------------------------------------------------------
     def signal_node(self, label: str, sig: int) -> None:
         """Send ``sig`` to a node's process group."""

@@ -11,7 +11,10 @@ Loaded by the repository's root ``conftest.py``. Fixtures:
 
 Helpers: :func:`wait_for_service`, :func:`wait_for_action`, :func:`wait_for_topic`, :func:`wait_for_node`,
 :func:`call`, :func:`send_goal`, :func:`get_result`, :func:`receive`; :func:`activate` brings a
-managed node (the arm driver) up, :func:`lifecycle_state` reads its state.
+managed node (the arm driver) up, :func:`lifecycle_state` reads its state; for a graph with the
+simulator (or any ros2_control controller manager): :func:`switch_controllers`,
+:func:`activate_compliance_controller` (what sim_mission's one-shot does, for a test that starts
+the simulator and a driver itself) and :func:`controller_states`.
 """
 
 from __future__ import annotations
@@ -26,9 +29,11 @@ from typing import Any
 
 import pytest
 
+from controller_manager_msgs.srv import ListControllers, SwitchController
 from scoop_bringup.graph_spec import load_graph
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import Supervisor, graph_environment
+from scoop_bringup.switch_controllers import COMPLIANCE_ON, DEFAULT_CONTROLLER_MANAGER, parse_plan
 from scoop_msgs.srv import ResetTerrain
 from scoop_node.goals import send_goal_once
 
@@ -52,6 +57,16 @@ class Graph:
     @property
     def names(self) -> list[str]:
         return list(self.supervisor.processes)
+
+    @property
+    def long_running(self) -> list[str]:
+        """The names of the nodes that stay up (every entry but the ``one_shot`` ones)."""
+        return [label for label, p in self.supervisor.processes.items() if not p.spec.one_shot]
+
+    def wait_one_shots(self, timeout: float = 180.0) -> None:
+        """Wait for the graph's one_shot entries to exit 0; AssertionError naming any that did not."""
+        problems = self.supervisor.wait_one_shots(timeout)
+        assert not problems, "; ".join(problems)
 
     def pid(self, name: str) -> int:
         return self.supervisor.processes[name].pid
@@ -333,3 +348,30 @@ def reset_test_terrain(node, seed: int) -> None:
     spec = {"composition": "partition", "materials": ["Rock", "Sand"]}
     res = call(reset, ResetTerrain.Request(seed=seed, spec_yaml=yaml.safe_dump(spec)), timeout=60)
     assert res.error_code == 0, res.error_msg
+
+
+def switch_controllers(node, argv: list[str] | None = None, timeout: float = 120.0):
+    """Send the switch that ``scoop_switch_controllers`` arguments ``argv`` describe (default: the
+    compliance controller on, the trajectory controller off, strict) from ``node``, waiting up to
+    ``timeout`` s for the controller manager; returns the SwitchController response."""
+    plan = parse_plan(COMPLIANCE_ON if argv is None else argv)
+    client = wait_for_service(node, SwitchController, plan.switch_service, timeout=timeout)
+    return call(client, plan.request(), timeout=plan.switch_timeout_s + 30.0)
+
+
+def activate_compliance_controller(node, timeout: float = 120.0) -> None:
+    """Switch the (simulated) cartesian_compliance_controller on, as sim_mission's one-shot and the
+    real cell's operator do, for a graph a test starts without it; RuntimeError if refused."""
+    res = switch_controllers(node, None, timeout)
+    if not res.ok:
+        raise RuntimeError(f"switch_controller refused the compliance controller: {res.message}")
+
+
+def controller_states(
+    node, controller_manager: str = DEFAULT_CONTROLLER_MANAGER, timeout: float = 60.0
+) -> dict:
+    """``{name: state}`` of every controller list_controllers reports."""
+    client = wait_for_service(
+        node, ListControllers, f"{controller_manager}/list_controllers", timeout=timeout
+    )
+    return {c.name: c.state for c in call(client, ListControllers.Request()).controller}

@@ -208,3 +208,14 @@ def test_launch_lists_only_its_part_and_checks_the_network_options(capsys):
     with pytest.raises(SystemExit):
         main(["sim_mission", "--list", "--interface", "127.0.0.1", "--peers", "10.0.0.2"])
     assert "loopback" in capsys.readouterr().err
+def test_a_one_shot_is_neither_required_nor_respawned(tmp_path):
+    entry = {"package": "scoop_bringup", "executable": "scoop_switch_controllers", "one_shot": True}
+    (spec,) = load_graph(write(tmp_path, {"nodes": [entry]}))
+    assert spec.one_shot and not spec.required and not spec.respawn
+    (plain,) = load_graph(write(tmp_path, {"nodes": [{**entry, "one_shot": False}]}))
+    assert not plain.one_shot
+    for clash in ({"required": True}, {"respawn": True}):
+        with pytest.raises(BringupError, match="one_shot"):
+            load_graph(write(tmp_path, {"nodes": [{**entry, **clash}]}))
+    with pytest.raises(BringupError, match="one_shot must be true or false"):
+        load_graph(write(tmp_path, {"nodes": [{**entry, "one_shot": "yes"}]}))

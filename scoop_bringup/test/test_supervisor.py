@@ -7,6 +7,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -216,3 +217,49 @@ def test_an_exited_node_is_reaped_at_once_while_another_nodes_log_pipe_stays_ope
         assert "[holder] holder-done" in lines
     finally:
         sup.stop(timeout=1.0, escalate=1.0)
+
+
+def test_one_shots_that_exit_end_nothing(tmp_path, ros_domain_id):
+    """A one_shot entry (sim_mission's controller switch) exits by itself; the graph goes on, and
+    wait_one_shots names one that failed with its exit code and last line."""
+    lines: list[str] = []
+    specs = load_graph(
+        [
+            {"package": "scoop_bringup", "executable": "echo_node", "name": "keeper", "required": True},
+            {
+                "package": "scoop_bringup",
+                "executable": "scoop_switch_controllers",
+                "name": "done",
+                "arguments": ["--help"],  # exits 0 at once
+                "one_shot": True,
+            },
+            {
+                "package": "scoop_bringup",
+                "executable": "scoop_switch_controllers",
+                "name": "no_manager",  # no controller manager in this graph: exits 3
+                "arguments": ["--activate", "x", "--controller-manager-timeout", "1"],
+                "one_shot": True,
+            },
+        ]
+    )
+    sup = Supervisor(specs, graph_environment(ros_domain_id), log=lines.append, workdir=str(tmp_path))
+    sup.start()
+    stop = threading.Event()
+    status: list[int] = []
+    spin = threading.Thread(target=lambda: status.append(sup.spin(stop)))
+    spin.start()
+    try:
+        problems = sup.wait_one_shots(120)
+        assert len(problems) == 1 and problems[0].startswith("no_manager exited with code 3"), problems
+        assert "/controller_manager/switch_controller did not appear" in problems[0]
+        deadline = time.monotonic() + 30
+        while sum("exited with code" in line for line in lines) < 2:  # the watcher reported both exits
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.1)
+        assert spin.is_alive() and sup.processes["keeper"].alive(), lines
+        assert not sup.ended_by
+    finally:
+        stop.set()
+        spin.join(timeout=10)
+        sup.stop()
+    assert status == [1]  # a one-shot failed: the graph's exit status says so
