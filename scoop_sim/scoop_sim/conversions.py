@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 from geometry_msgs.msg import Pose, PoseStamped, WrenchStamped
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
+from controller_manager_msgs.msg import ControllerState
+from controller_manager_msgs.srv import SwitchController
 from scoop_description.transforms import quaternion_from_rotation, rotation_from_quaternion, transform
 from scoop_msgs.msg import ScoopGroundTruth
 from scoop_node.images import depth_mm, image_message
+from scoop_sim.controller_manager import ControllerView
 from scoop_sim.materials import MATERIAL_NAMES
 
 
@@ -96,3 +101,32 @@ def ground_truth(
         materials=[MATERIAL_NAMES[i] for i in ids],
         material_volumes=[float(content[i]) for i in ids],
     )
+
+
+def switch_arguments(req: SwitchController.Request) -> dict:
+    """A SwitchController request as the keyword arguments of ``ControllerManager.switch``
+    (the timeout as float seconds; sec may be negative, nanosec adds to it)."""
+    return {
+        "activate": list(req.activate_controllers),
+        "deactivate": list(req.deactivate_controllers),
+        "strictness": int(req.strictness),
+        "activate_asap": bool(req.activate_asap),
+        "timeout_s": float(req.timeout.sec) + 1e-9 * float(req.timeout.nanosec),
+    }
+
+
+def controller_states(views: Iterable[ControllerView]) -> list[ControllerState]:
+    """The manager's controllers as list_controllers' ControllerState entries (none chainable)."""
+    return [
+        ControllerState(
+            name=v.name,
+            state=v.state,
+            type=v.type,
+            is_async=False,
+            update_rate=v.update_rate,
+            claimed_interfaces=list(v.claimed_interfaces),
+            required_command_interfaces=list(v.required_command_interfaces),
+            required_state_interfaces=list(v.required_state_interfaces),
+        )
+        for v in views
+    ]

@@ -15,12 +15,23 @@ Two nodes in one process and one executor:
 and offers ~/reset_terrain (scoop_msgs/srv/ResetTerrain) and, as the UR driver does,
 /io_and_status_controller/zero_ftsensor (std_srvs/Trigger: the current reading becomes zero).
 
+``/controller_manager`` (ros2_control's controller manager, as the UR driver runs it) serves
+~/list_controllers and ~/switch_controller (controller_manager_msgs) over the UR driver's
+controllers (scoop_sim.controller_manager): at start ``scaled_joint_trajectory_controller`` holds
+the joints, the broadcasters and ``io_and_status_controller`` are active and
+``cartesian_compliance_controller`` is loaded **inactive**, as the real cell leaves it. /joint_states,
+the wrench and zero_ftsensor work while their controller (joint_state_broadcaster,
+force_torque_sensor_broadcaster, io_and_status_controller) is active.
+
 ``/cartesian_compliance_controller`` (the FZI controller's interface) subscribes
-~/target_frame (PoseStamped of scoop_tip in base_link), publishes ~/current_pose only while
-``solver.publish_state_feedback`` is true (as FZI's controller does; FZI's default is false, this
-node's true, as scoop_bringup's shipped controller YAML sets it), and owns the run-time parameters
-stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The FZI controller publishes no
-wrench; the sensor's is the broadcaster's.)
+~/target_frame (PoseStamped of scoop_tip in base_link) and follows it only while active (an
+inactive controller ignores targets, as FZI's does); on activation its target becomes the tool's
+current pose, so the arm does not jump, and on deactivation the arm holds where it is (the
+trajectory controller holding the joints). It publishes ~/current_pose only while active and
+``solver.publish_state_feedback`` is true (FZI publishes state in its update loop; FZI's default
+is false, this node's true, as scoop_bringup's shipped controller YAML sets it), and owns the
+run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The FZI
+controller publishes no wrench; the sensor's is the broadcaster's.)
 
 Physics runs at the scene's fixed step, `real_time_factor` times wall time, or slower where the
 machine cannot keep up (then /clock falls behind wall time). Bad input (NaN,
@@ -32,6 +43,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 import yaml
@@ -45,6 +57,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from controller_manager_msgs.srv import ListControllers, SwitchController
 from scoop_description import CELL
 from scoop_description.transforms import matrix_from_pose
 from scoop_msgs.msg import ScoopGroundTruth
@@ -52,6 +65,14 @@ from scoop_msgs.srv import ResetTerrain
 from scoop_node import Param, Parameters, run
 from scoop_node.diagnostics import DIAGNOSTIC_PARAMETERS, Diagnostics
 from scoop_sim import conversions as conv
+from scoop_sim.controller_manager import (
+    COMPLIANCE_CONTROLLER,
+    FT_BROADCASTER,
+    IO_AND_STATUS_CONTROLLER,
+    JOINT_STATE_BROADCASTER,
+    ControllerManager,
+    SwitchResult,
+)
 from scoop_sim.errors import SimError, UnknownCompositionError, UnknownMaterialError
 from scoop_sim.feedforward import TargetTwistEstimator
 from scoop_sim.sim import ScoopSim
@@ -143,6 +164,7 @@ class ComplianceControllerNode(Node):
             lambda: (
                 [(f"stiffness.{n}", float(self.params[f"stiffness.{n}"])) for n in STIFFNESS_PARAMS]
                 + [("publish_state_feedback", bool(self.params["solver.publish_state_feedback"]))]
+                + [("active", bool(self.active))]
             )
         )
         self._on_stiffness({})
@@ -155,6 +177,24 @@ class ComplianceControllerNode(Node):
         self.twist_estimator = TargetTwistEstimator()
         self._twist_fed = False
         self.time_scale = 1.0  # simulated s per ROS-clock s (the node's real-time factor)
+        self.active = False  # loaded inactive, as the real cell's spawner (--inactive) leaves it
+
+    def activate(self) -> None:
+        """Switched on: start from the tool's current pose (no jump), as FZI resets its target."""
+        self._hold()
+        self.active = True
+        self.get_logger().info("activated: following target_frame from the current pose")
+
+    def deactivate(self) -> None:
+        """Switched off: ignore targets from now on; the arm holds where it is."""
+        self.active = False
+        self._hold()
+        self.get_logger().info("deactivated: target_frame is ignored until switched on again")
+
+    def _hold(self) -> None:
+        self.twist_estimator = TargetTwistEstimator()
+        self._twist_fed = False
+        self.sim.set_target(self.sim.tool_pose(), np.zeros(6))
 
     def _on_stiffness(self, _changes: dict) -> None:
         """After set (and at start): the simulator's impedance takes the stiffness parameters."""
@@ -168,6 +208,13 @@ class ComplianceControllerNode(Node):
 
     def _on_target(self, msg: PoseStamped) -> None:
         self._target_watch.tick()
+        if not self.active:
+            self.get_logger().warning(
+                "ignoring target_frame: cartesian_compliance_controller is inactive (switch it on through "
+                "/controller_manager/switch_controller, e.g. scoop_switch_controllers)",
+                throttle_duration_sec=5.0,
+            )
+            return
         frame = msg.header.frame_id.lstrip("/")
         if frame != "base_link":
             self._reject(
@@ -202,11 +249,47 @@ class ComplianceControllerNode(Node):
             self._twist_fed = False
 
     def publish_state(self, header_base: Header) -> None:
-        """Publish the tool pose on ~/current_pose, if solver.publish_state_feedback is true."""
-        if not self.params["solver.publish_state_feedback"]:  # read every cycle, as FZI does
+        """Publish the tool pose on ~/current_pose while active and solver.publish_state_feedback is true."""
+        if (
+            not self.active or not self.params["solver.publish_state_feedback"]
+        ):  # read every cycle, as FZI does
             return
         T_tray_tool = self.sim.tool_pose()
         self.pose_pub.publish(conv.pose_stamped(self.T_base_tray @ T_tray_tool, header_base))
+
+
+class ControllerManagerNode(Node):
+    """``/controller_manager``: list_controllers and switch_controller over the manager's state."""
+
+    def __init__(
+        self,
+        manager: ControllerManager,
+        on_switch: Callable[[SwitchResult], None],
+        context: Context | None = None,
+    ) -> None:
+        super().__init__("controller_manager", use_global_arguments=False, context=context)
+        self.manager = manager
+        self.on_switch = on_switch
+        self.create_service(SwitchController, "~/switch_controller", self._on_switch)
+        self.create_service(ListControllers, "~/list_controllers", self._on_list)
+
+    def _on_switch(
+        self, req: SwitchController.Request, res: SwitchController.Response
+    ) -> SwitchController.Response:
+        result = self.manager.switch(**conv.switch_arguments(req))
+        res.ok, res.message = result.ok, result.message
+        if result.ok:
+            self.on_switch(result)
+            self.get_logger().info(result.message.replace("\n", "; "))
+        else:
+            self.get_logger().warning(f"switch_controller refused: {result.message}")
+        return res
+
+    def _on_list(
+        self, _req: ListControllers.Request, res: ListControllers.Response
+    ) -> ListControllers.Response:
+        res.controller = conv.controller_states(self.manager.controllers())
+        return res
 
 
 class SimNode(Node):
@@ -224,6 +307,8 @@ class SimNode(Node):
             except SimError as e:
                 self.get_logger().error(f"terrain_spec rejected, using a terrain from the seed: {e}")
         self.controller = ComplianceControllerNode(self.sim, controller_arguments(sys.argv))
+        self.manager = ControllerManager.ur_cell()
+        self.controller_manager = ControllerManagerNode(self.manager, self._on_switch)
         self.rgb_pub = self.create_publisher(Image, "/camera/camera/color/image_raw", 2)
         self.depth_pub = self.create_publisher(Image, "/camera/camera/aligned_depth_to_color/image_raw", 2)
         self.info_pub = self.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 2)
@@ -317,7 +402,18 @@ class SimNode(Node):
         torque = np.cross(self.sim.soil_point - T_tray_flange[:3, 3], f_tray)
         return R.T @ f_tray, R.T @ torque
 
+    def _on_switch(self, result: SwitchResult) -> None:
+        """After a switch: the compliance controller starts or stops (deactivations first)."""
+        if COMPLIANCE_CONTROLLER in result.deactivated:
+            self.controller.deactivate()
+        if COMPLIANCE_CONTROLLER in result.activated:
+            self.controller.activate()
+
     def _on_zero_ft(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if not self.manager.is_active(IO_AND_STATUS_CONTROLLER):
+            response.success = False
+            response.message = f"{IO_AND_STATUS_CONTROLLER} is not active: the F/T sensor cannot be zeroed"
+            return response
         force, torque = self._flange_wrench()
         self._ft_bias = np.concatenate([force, torque])
         response.success = True
@@ -354,22 +450,26 @@ class SimNode(Node):
         now = time.monotonic()
         if now - self._last_state >= 1.0 / float(self.get_parameter("state_rate").value):
             self._last_state = now
-            self.joint_pub.publish(
-                conv.joint_state(
-                    self.sim.joint_names,
-                    self.sim.joint_positions(),
-                    self.sim.joint_velocities(),
-                    self.sim.data.qfrc_applied[:6],
-                    self._header("base_link"),
+            if self.manager.is_active(JOINT_STATE_BROADCASTER):
+                self.joint_pub.publish(
+                    conv.joint_state(
+                        self.sim.joint_names,
+                        self.sim.joint_positions(),
+                        self.sim.joint_velocities(),
+                        self.sim.data.qfrc_applied[:6],
+                        self._header("base_link"),
+                    )
                 )
-            )
             self.controller.publish_state(self._header("base_link"))
-            force, torque = self._flange_wrench()
-            self.wrench_pub.publish(
-                conv.wrench_stamped(
-                    force - self._ft_bias[:3], torque - self._ft_bias[3:], self._header("tool0_controller")
+            if self.manager.is_active(FT_BROADCASTER):
+                force, torque = self._flange_wrench()
+                self.wrench_pub.publish(
+                    conv.wrench_stamped(
+                        force - self._ft_bias[:3],
+                        torque - self._ft_bias[3:],
+                        self._header("tool0_controller"),
+                    )
                 )
-            )
         self._publish_truth()
         rate = float(self.get_parameter("camera_rate").value)
         if rate > 0 and now - self._last_cam >= 1.0 / rate:
@@ -410,8 +510,13 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    # one single-threaded executor for /scoop_sim and its compliance-controller node
-    run(SimNode, args=args, executor="single", companions=lambda node: [node.controller])
+    # one single-threaded executor for /scoop_sim, its compliance-controller and controller-manager nodes
+    run(
+        SimNode,
+        args=args,
+        executor="single",
+        companions=lambda node: [node.controller, node.controller_manager],
+    )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,10 @@
-"""The simulator node as a process: hardware topics, compliance-controller interface, bad input."""
+"""The simulator node as a process: hardware topics, controller manager, compliance-controller
+interface, bad input.
+
+As on the real cell, the compliance controller starts inactive: it ignores targets and publishes
+no current_pose until ``scoop_switch_controllers`` (the graph's one-shot, as an operator runs it)
+switches it on in place of the joint trajectory controller; then it follows targets from where
+the arm is (no jump to a target sent while it was off)."""
 
 from __future__ import annotations
 
@@ -13,7 +19,10 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from scoop_bringup.testing import call, receive, wait_for_service
+from scoop_bringup.testing import call, controller_states, receive, wait_for_service
+from scoop_description import CELL
+from scoop_description.kinematics import fk_base_flange
+from scoop_description.transforms import matrix_from_pose, quaternion_from_rotation
 from scoop_msgs.srv import ResetTerrain
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
@@ -39,6 +48,73 @@ def _target(
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
     msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = q
     return msg
+
+
+def _tool_in_base(q: np.ndarray) -> np.ndarray:
+    """scoop_tip in base_link (4x4) from the joint positions (rad), by the cell's DH chain."""
+    return fk_base_flange(q) @ matrix_from_pose(CELL.T_flange_tip)
+
+
+def _switch(graph, name: str, *argv: str) -> tuple[int, str]:
+    """Run scoop_switch_controllers once (as the graph's one-shot); its exit code and output."""
+    run = graph.start(
+        [
+            {
+                "package": "scoop_bringup",
+                "executable": "scoop_switch_controllers",
+                "name": name,
+                "arguments": list(argv),
+                "one_shot": True,
+            }
+        ]
+    )
+    code = run.wait_exit(name, timeout=120)
+    return code, run.output(name)
+
+
+def _switch_on(graph, g, ros_node, pub) -> tuple[np.ndarray, np.ndarray]:
+    """Before the switch: states listed, targets ignored, no current_pose; then the console script
+    switches the compliance controller on. Returns the joints (rad) and tool pose (base_link) before."""
+    states = controller_states(ros_node)
+    assert states["cartesian_compliance_controller"] == "inactive", states
+    assert states["scaled_joint_trajectory_controller"] == "active", states
+    assert (
+        states["force_torque_sensor_broadcaster"] == "active"
+        and states["joint_state_broadcaster"] == "active"
+    )
+    with pytest.raises(TimeoutError):  # FZI publishes state only from its update loop, i.e. while active
+        receive(ros_node, PoseStamped, "/cartesian_compliance_controller/current_pose", timeout=3.0)
+    q_before = np.array(receive(ros_node, JointState, "/joint_states").position)
+    T_before = _tool_in_base(q_before)
+    q_tool = tuple(float(v) for v in quaternion_from_rotation(T_before[:3, :3]))
+    # 5 cm lower, the tool's orientation: a target an active controller follows (as below)
+    lower = _target(T_before[0, 3], T_before[1, 3], T_before[2, 3] - 0.05, q_tool)
+    deadline = time.monotonic() + 30.0
+    while "ignoring target_frame" not in g.output("scoop_sim") and time.monotonic() < deadline:
+        for _ in range(10):
+            pub.publish(lower)
+        time.sleep(0.3)
+    assert "ignoring target_frame" in g.output("scoop_sim")
+    q_still = np.array(receive(ros_node, JointState, "/joint_states", count=50)[-1].position)
+    assert np.max(np.abs(q_still - q_before)) < 0.005, "the inactive controller moved the arm"
+
+    # strict, without handing over the joints: refused (both controllers would claim them), exit 1
+    code, out = _switch(graph, "switch_refused", "--activate", "cartesian_compliance_controller", "--strict")
+    assert code == 1 and "currently claimed by another controller" in out, out
+    assert controller_states(ros_node)["cartesian_compliance_controller"] == "inactive"
+    code, out = _switch(
+        graph,
+        "switch_on",
+        "--activate", "cartesian_compliance_controller",
+        "--deactivate", "scaled_joint_trajectory_controller",
+        "--strict",
+    )  # fmt: skip
+    assert code == 0 and "Successfully switched controllers!" in out, out
+    assert "cartesian_compliance_controller" in out and "active" in out  # the listed states
+    states = controller_states(ros_node)
+    assert states["cartesian_compliance_controller"] == "active", states
+    assert states["scaled_joint_trajectory_controller"] == "inactive", states
+    return q_before, T_before
 
 
 def test_sim_node_serves_hardware_interface(graph, ros_node):
@@ -75,14 +151,20 @@ def test_sim_node_serves_hardware_interface(graph, ros_node):
     joints = receive(ros_node, JointState, "/joint_states")
     assert joints.name[0] == "shoulder_pan_joint" and len(joints.position) == 6
 
-    pose0 = receive(ros_node, PoseStamped, "/cartesian_compliance_controller/current_pose")
-    assert pose0.header.frame_id == "base_link"
-    p, o = pose0.pose.position, pose0.pose.orientation
     pub = ros_node.create_publisher(PoseStamped, "/cartesian_compliance_controller/target_frame", 10)
     deadline = time.monotonic() + 30.0  # discovery: messages published before it are dropped
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.05)
     assert pub.get_subscription_count() >= 1, "the sim node never subscribed to target_frame"
+    q_before, T_before = _switch_on(graph, g, ros_node, pub)
+
+    pose0 = receive(ros_node, PoseStamped, "/cartesian_compliance_controller/current_pose")
+    assert pose0.header.frame_id == "base_link"
+    p, o = pose0.pose.position, pose0.pose.orientation
+    # no jump: activated where the arm was, not at the target sent while inactive
+    assert np.linalg.norm([p.x - T_before[0, 3], p.y - T_before[1, 3], p.z - T_before[2, 3]]) < 0.005
+    q_after = np.array(receive(ros_node, JointState, "/joint_states", count=50)[-1].position)
+    assert np.max(np.abs(q_after - q_before)) < 0.01, (q_after - q_before).tolist()
     # bad targets are rejected and the node keeps running; sent until a rejection is logged
     # (the publisher may see the subscription before the subscription has matched it, and
     # messages sent in that window are dropped)
