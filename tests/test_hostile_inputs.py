@@ -128,7 +128,7 @@ def _hostile_topics(ros_node, tally: Tally, rng: random.Random) -> None:
 
 def _hostile_parameters(ros_node, graph, tally: Tally) -> None:
     """Every float parameter of every node set to NaN, +-inf and +-1e308: each must be refused."""
-    for label in graph.names:
+    for label in graph.long_running:  # the one-shot controller switch has exited
         node_name = "/" + label
         listing = call(
             wait_for_service(ros_node, ListParameters, f"{node_name}/list_parameters"),
@@ -163,7 +163,8 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
     _hostile_goals(ros_node, tally, rng)
     _hostile_topics(ros_node, tally, rng)
     _hostile_parameters(ros_node, g, tally)
-    dead = [name for name in g.names if not g.alive(name)]
+    g.wait_one_shots()
+    dead = [name for name in g.long_running if not g.alive(name)]
     print(
         f"\n[hostile] {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
         f"{tally.answered} answered ({tally.nonsense} with nonsense), {len(tally.accepted)} nonsense accepted, "
@@ -185,4 +186,4 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
         handle = send_goal(client, goal, timeout=30, resend=2)
     res = get_result(handle, timeout=600).result
     assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED and res.attempts == 1, res.error_msg
-    assert all(g.alive(name) for name in g.names)
+    assert all(g.alive(name) for name in g.long_running)

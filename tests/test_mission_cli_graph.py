@@ -213,7 +213,8 @@ def test_every_node_exits_within_5_s_of_sigint_mid_scoop(tmp_path, ros_domain_id
     try:
         cli.wait_for(r"^attempt  1:", timeout=600)
         wait_mid_scoop(log)
-        pids = {name: ps[-1] for name, ps in graph_pids(log.read_text()).items()}
+        # every node still running (the one-shot controller switch exited at start)
+        pids = {name: ps[-1] for name, ps in graph_pids(log.read_text()).items() if alive(ps[-1])}
         t0 = time.monotonic()
         for pid in pids.values():
             os.killpg(pid, signal.SIGINT)

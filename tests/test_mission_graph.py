@@ -27,6 +27,7 @@ from visualization_msgs.msg import MarkerArray
 
 from scoop_arm_driver.conversions import trajectory_digest
 from scoop_bringup.testing import (
+    controller_states,
     get_result,
     reset_test_terrain,
     send_goal,
@@ -91,8 +92,9 @@ class Topic:
 
 
 def _graph_node_names(nodes) -> set[str]:
-    """The ROS node names of the graph's entries, with the simulator's compliance controller."""
-    return {n.get("name", n["executable"]) for n in nodes} | {"cartesian_compliance_controller"}
+    """The ROS node names of the graph's long-running entries, with the simulator's compliance controller."""
+    names = {n.get("name", n["executable"]) for n in nodes if not n.get("one_shot")}
+    return names | {"cartesian_compliance_controller"}
 
 
 def _prepare(ros_node, seed):
@@ -129,8 +131,15 @@ def test_mission_outcomes_are_on_the_topic_and_in_the_record(graph, ros_node, tm
             ("planned_path", Path),
         )
     }
-    graph.start(nodes, base_dir=base_dir)
+    g = graph.start(nodes, base_dir=base_dir)
     _prepare(ros_node, seed=11)
+    # the graph's one-shot switched the compliance controller on, as the real cell's operator does
+    g.wait_one_shots()
+    assert "Successfully switched controllers!" in g.output("scoop_switch_controllers")
+    states = controller_states(ros_node)
+    assert states["cartesian_compliance_controller"] == "active", states
+    assert states["scaled_joint_trajectory_controller"] == "inactive", states
+    assert states["force_torque_sensor_broadcaster"] == "active", states
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=120)
     handle = send_goal(client, _goal("graph-small", 2), timeout=30)
     assert handle.accepted

@@ -217,7 +217,10 @@ def test_scoop_launch_loads_the_graph():
 
 def test_the_graph_is_the_sim_graph_without_the_simulator(graph):
     sim = {n["name"]: n for n in yaml.safe_load((CONFIG / "sim_mission.yaml").read_text())["nodes"]}
-    assert set(graph) == set(sim) - {"scoop_sim"}, "the mission finds its servers by these names"
+    # the sim graph's one-shot controller switch is the operator's step on the real cell (README)
+    steps = {name for name, node in sim.items() if node.get("one_shot")}
+    assert steps == {"scoop_switch_controllers"}
+    assert set(graph) == set(sim) - {"scoop_sim"} - steps, "the mission finds its servers by these names"
     for name, node in graph.items():
         assert (node["package"], node["executable"]) == (sim[name]["package"], sim[name]["executable"])
 

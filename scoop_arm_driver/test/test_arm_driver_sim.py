@@ -27,7 +27,15 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from scoop_bringup.testing import activate, call, get_result, send_goal, wait_for_action, wait_for_service
+from scoop_bringup.testing import (
+    activate,
+    activate_compliance_controller,
+    call,
+    get_result,
+    send_goal,
+    wait_for_action,
+    wait_for_service,
+)
 from scoop_description.transforms import matrix_from_pose7, rotation_angle
 from scoop_msgs.action import ExecuteScoop
 from scoop_msgs.msg import ScoopAction, ScoopGroundTruth, ScoopTrajectory
@@ -92,6 +100,7 @@ def _start(graph, ros_node):
     reset = wait_for_service(ros_node, ResetTerrain, "/scoop_sim/reset_terrain", timeout=120)
     res = call(reset, ResetTerrain.Request(seed=3, spec_yaml=FLAT_SAND), 60)
     assert res.error_code == ResetTerrain.Response.SUCCESS, res.error_msg
+    activate_compliance_controller(ros_node)  # loaded inactive, as on the real cell
     plan = wait_for_service(ros_node, PlanScoopTrajectory, "/scoop_trajectory/plan", timeout=120)
     execute = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=120)
     activate(ros_node)  # a lifecycle node: it executes nothing until activated

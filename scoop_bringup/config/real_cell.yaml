@@ -4,7 +4,16 @@
 # sim_mission.yaml.
 # Start the vendor stacks first (README, "Running on the real cell"), then `scoop_launch
 # real_cell` in the same ROS_DOMAIN_ID. No node here starts, configures or switches a vendor
-# controller.
+# controller: FZI's cartesian_compliance_controller is loaded inactive (spawner --inactive) and
+# the operator switches it on in place of the UR driver's scaled_joint_trajectory_controller,
+# which holds the same joints, once the arm is at its start pose (README, step 5):
+#   ros2 control switch_controllers --deactivate scaled_joint_trajectory_controller \
+#     --activate cartesian_compliance_controller --strict
+# or, with this workspace only: scoop_switch_controllers --activate cartesian_compliance_controller
+#   --deactivate scaled_joint_trajectory_controller --strict   (the same request; exit 0 = switched).
+# sim_mission.yaml does that switch at start with a one_shot entry; it is not here because on the
+# arm it is a safety step an operator takes (and repeats after the UR driver's controller_stopper
+# deactivates the controller when the robot program stops).
 #
 # Every name our nodes use to reach the vendor stacks is written out below, though most equal
 # the nodes' defaults (what the simulator serves), so this file shows the whole wiring;

@@ -12,6 +12,15 @@ nodes:
     parameters:
       - package://scoop_description/config/cell.yaml
     required: true
+  # What the real cell's operator does before a mission (scoop_bringup/README.md): the simulator's
+  # controller manager, like the UR driver's, starts with cartesian_compliance_controller inactive
+  # and scaled_joint_trajectory_controller holding the joints; one switch_controller call swaps them.
+  - package: scoop_bringup
+    executable: scoop_switch_controllers
+    name: scoop_switch_controllers
+    arguments: [--activate, cartesian_compliance_controller, --deactivate, scaled_joint_trajectory_controller,
+                --strict, --controller-manager-timeout, "180"]   # the simulator may take a minute to start
+    one_shot: true                # exits 0 once switched; scoop_mission waits for it before its goal
   - package: scoop_bringup
     executable: tf_node
     name: scoop_tf

@@ -84,6 +84,7 @@ SERVER_GONE_S = 1.0  # the mission's action server unseen this long = its node d
 RESPAWN_WAIT_S = 60.0  # wait this long for a respawned mission node to serve again
 PREFLIGHT_S = 2.0  # s the preflight samples the cell's topics before the goal
 GOAL_ANSWER_S = 15.0  # a goal unanswered this long is sent again (same mission_id)
+ONE_SHOT_TIMEOUT_S = 180.0  # the graph's one-shot steps (the controller switch) may take this long
 
 
 def default_model_exists() -> bool:
@@ -574,6 +575,11 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
         if terrain is None:
             return 1
         terrain_id, composition, materials = terrain
+        if supervisor is not None:  # the graph's one-shot steps (sim_mission: the controller switch)
+            problems = supervisor.wait_one_shots(ONE_SHOT_TIMEOUT_S, interrupted)
+            if problems:
+                print(f"[mission] the graph's set-up failed: {'; '.join(problems)} (see {out / 'graph.log'})")
+                return 1
         # The mission node calibrates the empty scoop at the measuring pose before the first scoop.
         deadline = time.monotonic() + 60.0
         while True:  # the first frames of a new terrain may take a while on a loaded machine
