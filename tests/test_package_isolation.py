@@ -25,7 +25,11 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "install"
 WORKSPACE = sorted(p.parent.name for p in ROOT.glob("*/package.xml"))
-INTERFACES = {"scoop_msgs": ("msg", "srv", "action"), "tf2_msgs": ("msg", "srv", "action")}
+INTERFACES = {
+    "scoop_msgs": ("msg", "srv", "action"),
+    "tf2_msgs": ("msg", "srv", "action"),
+    "controller_manager_msgs": ("msg", "srv"),
+}
 
 IMPORT_ALL = """
 import importlib, sys, traceback

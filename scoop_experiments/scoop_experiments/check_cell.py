@@ -269,9 +269,10 @@ def sample_cell(
     ``wait(dt)`` lets ``dt`` s pass while ``node``'s callbacks run: it spins the node, or only
     sleeps where another thread spins it.
     """
-    from controller_manager_msgs.srv import ListControllers
     from lifecycle_msgs.srv import GetState
     from std_srvs.srv import Trigger
+
+    from controller_manager_msgs.srv import ListControllers
 
     zero_error, zeroed = "", False
     if expect.zero_ft_service:
