@@ -80,6 +80,7 @@ ROS |= {
     "rcl_interfaces",
     "rclpy",
     "rosgraph_msgs",
+    "rosidl_runtime_py",
     "sensor_msgs",
     "std_msgs",
     "std_srvs",
