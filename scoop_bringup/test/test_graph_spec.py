@@ -208,6 +208,8 @@ def test_launch_lists_only_its_part_and_checks_the_network_options(capsys):
     with pytest.raises(SystemExit):
         main(["sim_mission", "--list", "--interface", "127.0.0.1", "--peers", "10.0.0.2"])
     assert "loopback" in capsys.readouterr().err
+
+
 def test_a_one_shot_is_neither_required_nor_respawned(tmp_path):
     entry = {"package": "scoop_bringup", "executable": "scoop_switch_controllers", "one_shot": True}
     (spec,) = load_graph(write(tmp_path, {"nodes": [entry]}))
