@@ -80,7 +80,6 @@ ROS |= {
     "rcl_interfaces",
     "rclpy",
     "rosgraph_msgs",
-    "rosidl_runtime_py",
     "sensor_msgs",
     "std_msgs",
     "std_srvs",

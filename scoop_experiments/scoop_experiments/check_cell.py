@@ -46,6 +46,7 @@ from scoop_experiments.preflight import (
     evaluate,
     rate_from_arrivals,
 )
+from scoop_node.ros2msg import message_class
 from scoop_planner.trajectory import ScoopTrajectoryPlanner
 
 DEFAULT_GRAPH = "real_cell"
@@ -144,7 +145,6 @@ class _Sampler:
 
     def __init__(self, node, expect: CellExpectation) -> None:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rosidl_runtime_py.utilities import get_message
 
         self.node = node
         self.expect = expect
@@ -170,7 +170,7 @@ class _Sampler:
             self.arrivals[req.name], self.frames[req.name] = [], set()
             self.subs.append(
                 node.create_subscription(
-                    get_message(req.type), req.name, lambda msg, r=req: self._on(r.name, r.type, msg), qos
+                    message_class(req.type), req.name, lambda msg, r=req: self._on(r.name, r.type, msg), qos
                 )
             )
 
