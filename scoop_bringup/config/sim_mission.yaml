@@ -11,6 +11,7 @@ nodes:
     name: scoop_sim
     parameters:
       - package://scoop_description/config/cell.yaml
+      - {align_depth.enable: true}  # as config/vendor/realsense.yaml: realsense-ros's default is off
     required: true
   # What the real cell's operator does before a mission (scoop_bringup/README.md): the simulator's
   # controller manager, like the UR driver's, starts with cartesian_compliance_controller inactive

@@ -25,12 +25,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import rclpy
 import yaml
+from lifecycle_msgs.srv import GetState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSCompatibility,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_check_compatible,
+)
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 
+from controller_manager_msgs.srv import ListControllers
+from scoop_arm_driver.arm_driver_node import PARAMETERS as DRIVER
 from scoop_bringup.graph_spec import NodeSpec, load_graph
 from scoop_bringup.launch_cli import resolve_graph
 from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, graph_environment
+from scoop_bringup.tf_node import PARAMETERS as TF
 from scoop_description import CELL, UR5E
 from scoop_experiments.preflight import (
     CAMERA_INFO,
@@ -47,7 +62,9 @@ from scoop_experiments.preflight import (
     rate_from_arrivals,
 )
 from scoop_node.ros2msg import message_class
+from scoop_perception.capture_node import PARAMETERS as CAPTURE
 from scoop_planner.trajectory import ScoopTrajectoryPlanner
+from scoop_planner.trajectory_node import PARAMETERS as TRAJECTORY
 
 DEFAULT_GRAPH = "real_cell"
 DEFAULT_CONTROLLER_MANAGER = "/controller_manager"
@@ -76,10 +93,6 @@ def expectation_from_graph(
     graph: str, controller_manager: str = DEFAULT_CONTROLLER_MANAGER
 ) -> CellExpectation:
     """What the graph ``graph`` (a file, or a scoop_bringup graph name) expects of the cell."""
-    from scoop_arm_driver.arm_driver_node import PARAMETERS as DRIVER
-    from scoop_bringup.tf_node import PARAMETERS as TF
-    from scoop_perception.capture_node import PARAMETERS as CAPTURE
-    from scoop_planner.trajectory_node import PARAMETERS as TRAJECTORY
 
     specs = load_graph(resolve_graph(graph))
 
@@ -144,7 +157,6 @@ class _Sampler:
     """Subscribes to the expected topics with QoS that matches their publishers; records what comes."""
 
     def __init__(self, node, expect: CellExpectation) -> None:
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         self.node = node
         self.expect = expect
@@ -209,7 +221,6 @@ class _Sampler:
                 s.forces_n.append(float(np.linalg.norm([f.x, f.y, f.z])))
 
     def finish(self) -> CellSnapshot:
-        from rclpy.qos import QoSCompatibility, qos_check_compatible
 
         own = self.node.get_name()
         now = time.monotonic()
@@ -269,10 +280,6 @@ def sample_cell(
     ``wait(dt)`` lets ``dt`` s pass while ``node``'s callbacks run: it spins the node, or only
     sleeps where another thread spins it.
     """
-    from lifecycle_msgs.srv import GetState
-    from std_srvs.srv import Trigger
-
-    from controller_manager_msgs.srv import ListControllers
 
     zero_error, zeroed = "", False
     if expect.zero_ft_service:
@@ -358,9 +365,6 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in graph_environment(domain).items():
         if k.startswith(("ROS_", "FASTRTPS_", "RMW_")):
             os.environ[k] = v
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     rclpy.init()
     node = rclpy.create_node("scoop_check_cell")

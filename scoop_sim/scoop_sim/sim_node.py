@@ -4,7 +4,7 @@ Two nodes in one process and one executor:
 
 ``/scoop_sim`` publishes
   /camera/camera/color/image_raw (rgb8), /camera/camera/aligned_depth_to_color/image_raw
-  (16UC1, mm), /camera/camera/color/camera_info, /joint_states,
+  (16UC1, mm; only with ``align_depth.enable``, as realsense-ros), /camera/camera/color/camera_info, /joint_states,
   ~/ground_truth (scoop_msgs/ScoopGroundTruth, latched: published when a scoop ends, i.e. the
   bowl leaves the soil after penetrating, and again when the held volume changes later),
   /clock (rosgraph_msgs/Clock: simulated seconds since the node started, after every physics
@@ -120,6 +120,13 @@ PARAMETERS = (
     Param("height", "int", 480, "camera image height, px", range=(48, 1080), read_only=True),
     Param("real_time_factor", "float", 1.0, "simulated seconds per wall second", range=(0.05, 20.0)),
     Param("camera_rate", "float", 2.0, "Hz, colour+depth+info rate (0 = off)", range=(0.0, 30.0)),
+    Param(
+        "align_depth.enable",
+        "bool",
+        False,
+        "publish the depth aligned to colour (realsense-ros's name and default: off; sim_mission.yaml "
+        "turns it on as config/vendor/realsense.yaml does on the real camera)",
+    ),
     Param("state_rate", "float", 100.0, "Hz, joint_states, current_pose and wrench rate", range=(1.0, 500.0)),
     Param("camera_frame", "str", "camera_color_optical_frame", "optical frame id", read_only=True),
     *DIAGNOSTIC_PARAMETERS,
@@ -478,7 +485,8 @@ class SimNode(Node):
             if self.rgb_pub.get_subscription_count() + self.depth_pub.get_subscription_count() > 0:
                 rgb, depth = self.sim.render()
                 self.rgb_pub.publish(conv.rgb_to_image(rgb, header))
-                self.depth_pub.publish(conv.depth_to_image_mm(depth, header))
+                if self.get_parameter("align_depth.enable").value:
+                    self.depth_pub.publish(conv.depth_to_image_mm(depth, header))
                 self._frames_published += 1
             self.info_pub.publish(
                 conv.camera_info(self.sim.intrinsics, self.sim.width, self.sim.height, header)
