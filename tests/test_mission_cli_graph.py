@@ -128,7 +128,8 @@ def test_mission_survives_a_killed_mission_node_and_stops_cleanly_on_ctrl_c(tmp_
     assert not left, left
     exits = re.findall(r"\[launch\] (\S+) \(pid \d+\) exited with (.+)", log_text)
     print("[test] node exits:", exits)
-    assert all(how == "code 0" for _name, how in exits[1:]), exits  # [0]: the kill -9'd mission node
+    # the kill -9'd mission node, then every node (one-shots included) ends with code 0
+    assert [e for e in exits if e[1] != "code 0"] == [("scoop_mission", "signal 9")], exits
     rec = read_record(out / "records" / "cli-crash.mcap", "cli-crash")
     attempts = [o.attempt for o in rec.outcomes]
     assert attempts == list(range(1, len(attempts) + 1)) and len(attempts) >= 2, attempts
