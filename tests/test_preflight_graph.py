@@ -39,7 +39,7 @@ def set_bool(node, target: str, name: str, value: bool) -> None:
 
 
 def run_preflight(node):
-    checks, _ = preflight(node, expectation_from_graph("sim_mission"), 3.0, True, time.sleep)
+    checks, _ = preflight(expectation_from_graph("sim_mission"), 3.0, True, context=node.context)
     return {c.name: c for c in checks}
 
 

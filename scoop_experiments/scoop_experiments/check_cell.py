@@ -55,6 +55,7 @@ from scoop_experiments.preflight import (
     CameraInfoSummary,
     CellExpectation,
     CellSnapshot,
+    Check,
     ImageSummary,
     TopicStats,
     checklist,
@@ -68,7 +69,7 @@ from scoop_planner.trajectory_node import PARAMETERS as TRAJECTORY
 
 DEFAULT_GRAPH = "real_cell"
 DEFAULT_CONTROLLER_MANAGER = "/controller_manager"
-CALL_TIMEOUT_S = 3.0
+CALL_TIMEOUT_S = 10.0  # s for a service to appear, and again to answer (a loaded machine)
 
 
 def _file_parameters(path: str, spec: NodeSpec) -> dict[str, Any]:
@@ -319,9 +320,32 @@ def sample_cell(
     return snap
 
 
-def preflight(node, expect: CellExpectation, duration: float, zero_ft: bool, wait: Callable[[float], None]):
-    """Sample and evaluate: (checks, snapshot)."""
-    snap = sample_cell(node, expect, duration, zero_ft, wait)
+def preflight(
+    expect: CellExpectation, duration: float, zero_ft: bool, context=None, discovery_s: float = 0.0
+) -> tuple[list[Check], CellSnapshot]:
+    """Sample the cell and evaluate it: (checks, snapshot).
+
+    Runs on a node and executor of its own (in ``context``, default rclpy's), spun by this thread
+    alone: the sampler creates and destroys subscriptions and clients, which must not happen
+    while another thread's executor waits on them (rclpy then raises InvalidHandle there).
+    ``discovery_s`` s are spun first, for the graph's endpoints to appear.
+    """
+    node = rclpy.create_node(f"scoop_check_cell_{os.getpid()}", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    def wait(dt: float) -> None:
+        end = time.monotonic() + dt
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=max(0.0, end - time.monotonic()))
+
+    try:
+        wait(discovery_s)
+        snap = sample_cell(node, expect, duration, zero_ft, wait)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_node()
     return evaluate(expect, snap, branch_check()), snap
 
 
@@ -367,22 +391,11 @@ def main(argv: list[str] | None = None) -> int:
             os.environ[k] = v
 
     rclpy.init()
-    node = rclpy.create_node("scoop_check_cell")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-
-    def wait(dt: float) -> None:
-        end = time.monotonic() + dt
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=max(0.0, end - time.monotonic()))
-
     try:
-        wait(1.0)  # discovery: let the graph's endpoints appear
-        checks, _ = preflight(node, expect, args.duration, args.zero_ft, wait)
+        checks, _ = preflight(expect, args.duration, args.zero_ft, discovery_s=1.0)
     except KeyboardInterrupt:
         return 130
     finally:
-        node.destroy_node()
         rclpy.try_shutdown()
     print(checklist(checks))
     if args.json:

@@ -473,7 +473,7 @@ def run_preflight(node, args: argparse.Namespace) -> bool:
     mission unless ``--skip-preflight``.
     """
     t0 = time.monotonic()
-    checks, _ = preflight(node, expectation_from_graph(args.graph), PREFLIGHT_S, True, time.sleep)
+    checks, _ = preflight(expectation_from_graph(args.graph), PREFLIGHT_S, True, context=node.context)
     failed = [c for c in checks if not c.passed]
     if failed:
         print(checklist(checks), flush=True)

@@ -142,6 +142,9 @@ def met_the_terrain(error_code: int, phase: int) -> bool:
     return phase >= ScoopTrajectory.PHASE_PENETRATE or error_code == ExecuteScoop.Result.FORCE_LIMIT
 
 
+REJECTED_BUSY = -2  # _run_trajectory_once's code for a goal the driver rejected (busy with another)
+
+
 def retry_while_busy(
     attempt: Callable[[float], Any],
     is_busy: Callable[[Any], bool],
@@ -485,7 +488,8 @@ class RosPorts:
         A driver that answers NOT_ACTIVE (a lifecycle node not activated yet: a respawned
         driver before the graph's scoop_lifecycle brings it up again) moved nothing: the goal
         is sent again with backoff for ``wait_for_server`` s, then StageError(EXECUTION_FAILED)
-        with the driver's sentence."""
+        with the driver's sentence. A goal the driver rejects (it runs another client's scoop:
+        this node's previous process, killed mid-scoop) is sent again until ``execute_timeout``."""
         not_active = ExecuteScoop.Result.NOT_ACTIVE
         wait = self.config.wait_for_server
 
@@ -495,12 +499,26 @@ class RosPorts:
                 f"the arm driver stayed not active for {wait:g} s: {answer[0].message}",
             )
 
+        def until_active(_left: float) -> tuple[ExecutionReport, int]:
+            return retry_while_busy(
+                lambda _l: self._run_trajectory_once(plan, stiffness, max_force),
+                lambda answer: answer[1] == not_active,
+                wait,
+                self.stop,
+                gave_up,
+            )
+
+        # A driver still running another client's scoop (this mission node's previous process,
+        # killed mid-scoop) rejects the goal until that scoop ends, within execute_timeout.
         report, _ = retry_while_busy(
-            lambda _left: self._run_trajectory_once(plan, stiffness, max_force),
-            lambda answer: answer[1] == not_active,
-            wait,
+            until_active,
+            lambda answer: answer[1] == REJECTED_BUSY,
+            self.config.execute_timeout,
             self.stop,
-            gave_up,
+            lambda answer: StageError(
+                MissionCode.EXECUTION_FAILED,
+                f"the arm driver kept rejecting the goal for {self.config.execute_timeout:g} s: {answer[0].message}",
+            ),
         )
         return report
 
@@ -549,8 +567,10 @@ class RosPorts:
             return ExecutionReport(
                 False, False, f"{cfg.execute} did not answer the goal within {GOAL_ANSWER_TIMEOUT:g} s"
             ), -1
-        if not handle.accepted:
-            return ExecutionReport(False, False, f"{cfg.execute} rejected the scoop goal"), -1
+        if not handle.accepted:  # the driver rejects a goal only while it executes another
+            return ExecutionReport(
+                False, False, f"{cfg.execute} rejected the scoop goal (it is executing another)"
+            ), REJECTED_BUSY
         result_future = handle.get_result_async()
         deadline = time.monotonic() + cfg.execute_timeout
         cancelled = False

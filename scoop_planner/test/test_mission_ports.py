@@ -203,3 +203,24 @@ def test_a_driver_not_active_yet_is_asked_again_then_named():
         ports._run_trajectory("plan", 1)
     assert err.value.code == MissionCode.EXECUTION_FAILED
     assert "stayed not active for 0.5 s" in str(err.value) and "the arm driver is inactive" in str(err.value)
+
+
+def test_a_driver_still_running_a_dead_clients_scoop_is_asked_again_until_it_is_free():
+    """A respawned mission node's first goal meets a driver still executing the scoop its killed
+    process sent (the driver rejects goals while busy): the goal is sent again until the driver
+    takes it; one that keeps rejecting for execute_timeout s fails the stage, named."""
+    from scoop_planner.mission import ExecutionReport
+    from scoop_planner.mission_ports import REJECTED_BUSY
+
+    R = ExecuteScoop.Result
+    busy = (ExecutionReport(False, False, "rejected the scoop goal (it is executing another)"), REJECTED_BUSY)
+    answers = iter([busy, busy, (ExecutionReport(True, True, ""), R.SUCCESS)])
+    ports = _ports(_RespawningServer())
+    ports._run_trajectory_once = lambda plan, stiffness, max_force: next(answers)
+    assert ports._run_trajectory("plan", 1).ok
+    ports.config = type(ports.config)(execute_timeout=0.5)
+    ports._run_trajectory_once = lambda plan, stiffness, max_force: busy
+    with pytest.raises(StageError) as err:
+        ports._run_trajectory("plan", 1)
+    assert err.value.code == MissionCode.EXECUTION_FAILED
+    assert "kept rejecting the goal for 0.5 s" in str(err.value)
