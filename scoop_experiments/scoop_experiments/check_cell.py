@@ -44,7 +44,7 @@ from controller_manager_msgs.srv import ListControllers
 from scoop_arm_driver.arm_driver_node import PARAMETERS as DRIVER
 from scoop_bringup.graph_spec import NodeSpec, load_graph
 from scoop_bringup.launch_cli import resolve_graph
-from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, graph_environment
+from scoop_bringup.supervisor import DEFAULT_DOMAIN_ID, MAX_DOMAIN_ID, domain_id_arg, graph_environment
 from scoop_bringup.tf_node import PARAMETERS as TF
 from scoop_description import CELL, UR5E
 from scoop_experiments.preflight import (
@@ -363,9 +363,9 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--domain-id",
-        type=int,
+        type=domain_id_arg,
         default=None,
-        help=f"ROS_DOMAIN_ID (default $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
+        help=f"ROS_DOMAIN_ID, 0..{MAX_DOMAIN_ID} (default $ROS_DOMAIN_ID or {DEFAULT_DOMAIN_ID})",
     )
     ap.add_argument("--json", default="", help="also write the checklist to this JSON file")
     return ap
@@ -381,11 +381,12 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a missing or malformed graph file: say which, exit 2
         print(f"scoop_check_cell: --graph {args.graph}: {exc}", file=sys.stderr)
         return 2
-    domain = (
-        args.domain_id
-        if args.domain_id is not None
-        else int(os.environ.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN_ID))
-    )
+    domain = args.domain_id
+    if domain is None:
+        try:
+            domain = domain_id_arg(os.environ.get("ROS_DOMAIN_ID", str(DEFAULT_DOMAIN_ID)))
+        except argparse.ArgumentTypeError as exc:
+            ap.error(f"$ROS_DOMAIN_ID: {exc}; give --domain-id")
     for k, v in graph_environment(domain).items():
         if k.startswith(("ROS_", "FASTRTPS_", "RMW_")):
             os.environ[k] = v

@@ -200,3 +200,16 @@ def test_the_branch_check_takes_the_parked_arm_and_refuses_the_other_elbow():
     q = np.asarray(Q_PARK, dtype=float).copy()
     q[0] = 7.0
     assert "joint limits" in check(q)
+
+
+def test_scoop_check_cell_refuses_a_bad_domain_or_duration_with_exit_2(monkeypatch, capsys):
+    from scoop_experiments.check_cell import main
+
+    for argv in (["--domain-id", "500"], ["--domain-id", "x"], ["--duration", "nan"], ["--duration", "0.1"]):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2, argv
+    monkeypatch.setenv("ROS_DOMAIN_ID", "999")
+    with pytest.raises(SystemExit) as exit_:
+        main([])
+    assert exit_.value.code == 2 and "$ROS_DOMAIN_ID" in capsys.readouterr().err
