@@ -588,6 +588,9 @@ class ArmDriverNode(LifecycleNode):
         target, _, _ = schedule.target(0.0)
         sim_time = bool(self.get_parameter("use_sim_time").value)
         last_motion, advanced_at = self._now(), last_wall
+        # the last /clock stall (wall s) and until when it still excuses states from before it:
+        # a controller resumed with its simulator publishes its first pose a moment after /clock
+        stall_excuse, excuse_until = 0.0, last_wall
         while True:
             wall = time.monotonic()
             error = None if measured is None else float(np.linalg.norm(measured[:3] - target[:3]))
@@ -603,6 +606,9 @@ class ArmDriverNode(LifecycleNode):
                 # dead one is noticed by its current_pose going stale. Only the retract goes on
                 # by the wall clock after state_timeout without /clock.
                 if dt > 0.0:
+                    stall = wall - advanced_at
+                    if stall > stall_excuse or wall >= excuse_until:
+                        stall_excuse, excuse_until = stall, wall + state_timeout
                     advanced_at = wall
                 elif monitor is None and wall - advanced_at > state_timeout:
                     dt = wall - last_wall
@@ -622,8 +628,10 @@ class ArmDriverNode(LifecycleNode):
             self._target_pub.publish(pose_stamped(target, self._base_frame, self.get_clock().now().to_msg()))
             # On the simulator's clock, states are judged by its time: while /clock stands still
             # (a starved simulator steps nothing and publishes nothing) a state may be older by
-            # the stall, up to SIM_STALL_S (then the simulator counts as dead).
-            age = state_timeout + (min(wall - advanced_at, SIM_STALL_S) if sim_time else 0.0)
+            # the stall, up to SIM_STALL_S (then the simulator counts as dead); once /clock goes
+            # on, for state_timeout more (the states the stall held up are on their way).
+            stalled = max(wall - advanced_at, stall_excuse if wall < excuse_until else 0.0)
+            age = state_timeout + (min(stalled, SIM_STALL_S) if sim_time else 0.0)
             measured = self._pose.get(age)
             force = self._force.get(age)
             if monitor is None and self._controller_gone_at_shutdown():

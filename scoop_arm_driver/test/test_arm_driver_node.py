@@ -50,15 +50,14 @@ def _dip(depth: float, duration: float, period: float = 0.01) -> ScoopTrajectory
 def _send(client, goal: ExecuteScoop.Goal, feedback_callback=None):
     """Send a goal; the driver must answer within ACCEPT_TIMEOUT.
 
-    Sent once more if no answer comes: on a loaded machine Fast DDS can drop a service
-    response whose writer has not yet matched the just-discovered client's reader (rclpy's
-    action server then logs "Failed to send goal response"), and that goal never runs. A
-    driver that is slow to accept fails both tries.
+    Sent once more, with the same goal id, if no answer comes: on a loaded machine Fast DDS can
+    drop a service response whose writer has not yet matched the just-discovered client's
+    reader (rclpy's action server then logs "Failed to send goal response"). The copy never
+    runs the scoop twice (scoop_node.goals.send_goal_once: a copy of a goal that runs is
+    refused and followed by its id; CI once saw a new goal id run it again). A driver that is
+    slow to accept fails both tries.
     """
-    try:
-        return send_goal(client, goal, ACCEPT_TIMEOUT, feedback_callback)
-    except TimeoutError:
-        return send_goal(client, goal, ACCEPT_TIMEOUT, feedback_callback)
+    return send_goal(client, goal, ACCEPT_TIMEOUT, feedback_callback, resend=1)
 
 
 def _goal(traj: ScoopTrajectory, stiffness: int, max_force: float = 0.0) -> ExecuteScoop.Goal:
@@ -355,7 +354,8 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
         assert res.result.error_code == R.SUCCESS, res.result.error_msg
         # a starved simulator: /clock and the controller's pose and wrench stop together for
         # 3 s (longer than state_timeout): the states are as old as the clock's stall, so the
-        # stream holds instead of calling the controller lost, and finishes afterwards
+        # stream holds instead of calling the controller lost, and finishes afterwards; /clock
+        # comes back 0.5 s before the first new pose (CI: the pose lagged the clock)
         handle = _send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD))
         time.sleep(1.0)
         running.clear()
@@ -363,9 +363,10 @@ def test_with_use_sim_time_the_scoop_runs_on_the_simulators_clock(graph, ros_nod
         try:
             time.sleep(STATE_TIMEOUT + 1.0)
             assert not handle.get_result_async().done()  # held, not aborted
+            running.set()
+            time.sleep(0.5)
         finally:
             controller.send_signal(signal.SIGCONT)
-        running.set()
         res = get_result(handle, 60)
         assert res.result.error_code == R.SUCCESS, res.result.error_msg
     finally:
@@ -380,14 +381,25 @@ class TargetLog:
     def __init__(self, node) -> None:
         self.rows: list[tuple[float, float]] = []
         self._lock = threading.Lock()
+        self._last_arrival = time.monotonic()
+        # deep enough for a whole 8 s scoop at 100 Hz: the test's Python executor, also taking
+        # the controller's poses, can fall a second behind the stream on a loaded machine
         self.sub = node.create_subscription(
-            PoseStamped, "/cartesian_compliance_controller/target_frame", self._on, 100
+            PoseStamped, "/cartesian_compliance_controller/target_frame", self._on, 1000
         )
 
     def _on(self, msg: PoseStamped) -> None:
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec  # the driver's wall clock
         with self._lock:
             self.rows.append((stamp, msg.pose.position.z))
+            self._last_arrival = time.monotonic()
+
+    def wait_quiet(self, quiet: float = 0.5, timeout: float = 20.0) -> None:
+        """Wait until no target arrived for ``quiet`` s: every target sent has been taken."""
+        end = time.monotonic() + timeout
+        while time.monotonic() - self._last_arrival < quiet:
+            assert time.monotonic() < end, f"targets still arriving after {timeout} s"
+            time.sleep(0.05)
 
     def since(self, t0: float) -> np.ndarray:
         """z of the targets stamped at or after ``t0`` (wall s, time.time())."""
@@ -458,6 +470,7 @@ def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivat
     assert lifecycle_state(ros_node) == "active"
     res = get_result(_send(client, _goal(_dip(0.02, 1.0), ScoopAction.STIFFNESS_HARD)), 60)
     assert res.result.error_code == R.SUCCESS, res.result.error_msg
+    targets.wait_quiet()
     assert targets.since(0.0).size > 50
 
     handle = _send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT))
@@ -470,7 +483,7 @@ def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivat
     assert "deactivated mid-scoop" in res.result.error_msg and "the arm was retracted" in res.result.error_msg
     assert res.result.duration < 7.0  # stopped, not run to the end of the 8 s dip
     assert lifecycle_state(ros_node) == "inactive"
-    time.sleep(1.0)  # every target sent has arrived (a loaded machine delivers late)
+    targets.wait_quiet()  # every target sent has arrived (a loaded machine delivers late)
     # the targets since the request: the scoop's last ones down to where it stopped, then the
     # retraction 0.1 m straight up from the measured pose there
     retract = targets.since(t_request)

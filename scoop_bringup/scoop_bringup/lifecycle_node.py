@@ -56,6 +56,7 @@ from scoop_node.health import Level
 
 NODE_NAME = "scoop_lifecycle"
 MAX_STEPS = 4  # transitions one bring-up takes at most (configure, activate) plus retries of a race
+RESEND_S = 2.0  # s without an answer before a lifecycle service call is asked again (see _call)
 
 
 def _node_names(names: list[str]) -> str:
@@ -135,25 +136,55 @@ class LifecycleClient:
                     EXIT_NOT_FOUND,
                 )
 
-    def _call(self, client, request, deadline: float):
+    def _call(self, client, request, deadline: float, on_silence: Callable[[], object] | None = None):
+        """Send ``request`` and wait for its answer until ``deadline`` (monotonic s).
+
+        A reply can be lost: a server that has not yet matched this client's reply reader (a
+        client made moments ago, on a loaded machine) drops it ("failed to send response").
+        Every ``RESEND_S`` without an answer ``on_silence`` is asked; what it returns (not None)
+        is taken as the answer. Without it the request is sent again (get_state: a question).
+        """
         self._wait_service(client, deadline)
-        future = client.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
-        while not done.wait(0.1):
-            if self._interrupted() or time.monotonic() >= deadline:
-                client.remove_pending_request(future)
-                if self._interrupted():
-                    raise LifecycleError(f"{self.name}: interrupted", EXIT_INTERRUPTED)
-                raise LifecycleError(f"{self.name}: {client.srv_name} gave no answer within the timeout")
-        if future.exception() is not None:
-            raise LifecycleError(f"{self.name}: {client.srv_name} failed: {future.exception()}")
-        return future.result()
+        while True:
+            future = client.call_async(request)
+            done = threading.Event()
+            future.add_done_callback(lambda _f, d=done: d.set())
+            silent_until = time.monotonic() + RESEND_S
+            while not done.wait(0.1):
+                if self._interrupted() or time.monotonic() >= deadline:
+                    client.remove_pending_request(future)
+                    if self._interrupted():
+                        raise LifecycleError(f"{self.name}: interrupted", EXIT_INTERRUPTED)
+                    raise LifecycleError(f"{self.name}: {client.srv_name} gave no answer within the timeout")
+                if time.monotonic() >= silent_until:
+                    if on_silence is None:
+                        client.remove_pending_request(future)
+                        break  # ask again
+                    answer = on_silence()
+                    if answer is not None:
+                        client.remove_pending_request(future)
+                        return answer
+                    silent_until = time.monotonic() + RESEND_S
+            else:
+                if future.exception() is not None:
+                    raise LifecycleError(f"{self.name}: {client.srv_name} failed: {future.exception()}")
+                return future.result()
 
     def state(self, timeout: float) -> tuple[int, str]:
         """The node's lifecycle state (lifecycle_msgs/State id, label); waits up to ``timeout`` s."""
         answer = self._call(self._get, GetState.Request(), time.monotonic() + timeout)
         return int(answer.current_state.id), str(answer.current_state.label)
+
+    def _moved_on(self, transition: int) -> ChangeState.Response | None:
+        """A change_state answer lost on the way back: once the node's state no longer asks for
+        ``transition``, the transition ran (its answer: success true). None while it still does
+        or is in the transition (configuring, ...), or when get_state is silent too."""
+        try:
+            state_id, label = self.state(RESEND_S)
+            moved = next_transition(self.name, state_id, label) != transition
+        except LifecycleError:
+            return None  # silent, or in a transition state: keep waiting for the answer
+        return ChangeState.Response(success=True) if moved else None
 
     def bring_up(self, timeout: float) -> list[str]:
         """Configure (if unconfigured) and activate the node; the states and transitions passed
@@ -170,7 +201,12 @@ class LifecycleClient:
                 return steps
             request = ChangeState.Request()
             request.transition.id = transition
-            answer = self._call(self._change, request, time.monotonic() + timeout)
+            answer = self._call(
+                self._change,
+                request,
+                time.monotonic() + timeout,
+                on_silence=lambda t=transition: self._moved_on(t),
+            )
             before = steps[-1]
             state_id, label = self.state(timeout)
             if not answer.success and next_transition(self.name, state_id, label) == transition:

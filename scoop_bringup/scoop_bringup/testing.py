@@ -225,9 +225,42 @@ def wait_future(future, timeout: float, what: str):
     return future.result()
 
 
+# Services that only answer a question: a call to one is safely asked again (see ``call``).
+READ_ONLY_SERVICES = frozenset(
+    {
+        "GetParameters",
+        "GetParameterTypes",
+        "ListParameters",
+        "DescribeParameters",
+        "GetState",
+        "GetAvailableStates",
+        "GetAvailableTransitions",
+        "ListControllers",
+        "ListHardwareInterfaces",
+    }
+)
+CALL_RESEND_S = 3.0
+
+
 def call(client, request, timeout: float = 30.0):
-    """Call a service and return its response."""
-    return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
+    """Call a service and return its response.
+
+    A call to a read-only service (``READ_ONLY_SERVICES``) left unanswered for ``CALL_RESEND_S``
+    is asked again until ``timeout``: DDS drops an answer sent before the server has matched a
+    new client's reply reader (rmw: "failed to send response"), which a loaded machine makes
+    likely. Any other call is sent once (asking twice could act twice).
+    """
+    if client.srv_type.__name__ not in READ_ONLY_SERVICES:
+        return wait_future(client.call_async(request), timeout, f"call to {client.srv_name}")
+    end = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        try:
+            return wait_future(future, max(0.0, min(CALL_RESEND_S, end - time.monotonic())), "")
+        except TimeoutError:
+            client.remove_pending_request(future)
+            if time.monotonic() >= end:
+                raise TimeoutError(f"call to {client.srv_name} did not complete within {timeout} s") from None
 
 
 class _PrintLogger:

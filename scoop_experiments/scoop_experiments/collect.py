@@ -12,7 +12,9 @@ material it met (``scoop_material``, see ``scoop_material``). Terrains are tasks
 ``--workers N``, on a running cluster with ``--address``; each worker keeps one simulator for
 all its terrains. Each finished terrain is written atomically to ``OUT/terrain_XXXX.parquet``,
 so an interrupted run resumes where it stopped; the rows depend only on ``--seed`` and the
-terrain, never on the workers.
+terrain, never on the workers. At the end it prints the database's digest (SHA-256 of every
+terrain's rows and metadata, not of the file bytes) and writes it, per terrain too, to
+``OUT/digest.json``: two collections with the same seeds compare by it.
 
 Example: ``nice scoop_collect --db offline --out runs/db/offline --workers 2 --seed 0``
 """
@@ -20,6 +22,7 @@ Example: ``nice scoop_collect --db offline --out runs/db/offline --workers 2 --s
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from dataclasses import dataclass
@@ -159,6 +162,43 @@ class CollectRunner:
         return len(rows)
 
 
+def _feed(h, value) -> None:
+    """Hash one cell of a row: encoded images as their bytes, the rest by repr."""
+    if isinstance(value, dict):
+        for key in sorted(value):
+            h.update(key.encode())
+            _feed(h, value[key])
+    elif isinstance(value, bytes):
+        h.update(len(value).to_bytes(8, "little"))
+        h.update(value)
+    else:
+        h.update(repr(value).encode())
+
+
+def terrain_digest(path: Path) -> str:
+    """SHA-256 (16 hex) of one terrain file's rows and its file metadata (camera, terrain seed).
+
+    It depends on what was collected, not on how the Parquet file happens to be laid out, so
+    the same seeds give the same digest on any machine and with any ``--workers``.
+    """
+    h = hashlib.sha256()
+    table = pq.read_table(path)
+    for key, value in sorted((table.schema.metadata or {}).items()):
+        h.update(key + b"=" + value + b";")
+    for row in table.to_pylist():
+        for name in sorted(row):
+            h.update(name.encode())
+            _feed(h, row[name])
+    return h.hexdigest()[:16]
+
+
+def database_digest(out: Path) -> tuple[str, dict[str, str]]:
+    """The digest of every terrain file under ``out`` (by file name) and of them all together."""
+    per_terrain = {p.name: terrain_digest(p) for p in sorted(Path(out).glob("terrain_*.parquet"))}
+    whole = hashlib.sha256(json.dumps(per_terrain, sort_keys=True).encode()).hexdigest()[:16]
+    return whole, per_terrain
+
+
 def terrain_done(task: Task) -> bool:
     """A collection task is done when its file holds the task's number of scoops."""
     try:
@@ -271,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
         f"scoop_collect: {scoops} scoops in {wall:.0f} s ({scoops / max(wall, 1e-9):.2f} scoops/s, "
         f"{cluster.describe()}) -> {out}"
     )
+    whole, per_terrain = database_digest(out)
+    (out / "digest.json").write_text(json.dumps({"digest": whole, "terrains": per_terrain}, indent=1) + "\n")
+    print(f"scoop_collect: digest {whole} over {len(per_terrain)} terrain files ({out / 'digest.json'})")
     return 0 if report.ok else 1
 
 

@@ -65,3 +65,37 @@ def test_exposed_material_reads_the_simulated_terrain():
     sim.reset(3, {"composition": "layers", "materials": ["Sand", "Rock", "Corn"]})
     found = {collect.exposed_material(sim, x, 0.0) for x in (-0.3, -0.2, 0.2, 0.3)}
     assert found <= {"Sand", "Rock", "Corn"} and "Rock" not in found  # the bottom layer is buried
+
+
+def test_the_digest_follows_the_rows_not_the_file_layout(tmp_path):
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from scoop_model.dataset import file_metadata, make_row, write_table
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (12, 16, 3), dtype=np.uint8)
+    depth = rng.uniform(0.5, 0.7, (12, 16)).astype(np.float32)
+    rows = [
+        make_row(
+            3, "Single", ("Sand",), i, rgb, depth, (4.0, 5.0), 0.0, 0.05, 1, 1e-5 * i, tray_xy=(0.1, 0.0)
+        )
+        for i in range(6)
+    ]
+    meta = file_metadata(np.eye(3), np.eye(4))
+    write_table(rows, tmp_path / "a" / "terrain_0003.parquet", meta)
+    reference, per_terrain = collect.database_digest(tmp_path / "a")
+    assert list(per_terrain) == ["terrain_0003.parquet"]
+    # the same rows in another layout (row groups of 2, no compression): the same digest
+    table = pq.read_table(tmp_path / "a" / "terrain_0003.parquet")
+    (tmp_path / "b").mkdir()
+    pq.write_table(table, tmp_path / "b" / "terrain_0003.parquet", row_group_size=2, compression="none")
+    assert collect.database_digest(tmp_path / "b")[0] == reference
+    # one scoop's volume, or the camera, differs: another digest
+    rows[4]["scooped_volume"] += 1e-9
+    write_table(rows, tmp_path / "c" / "terrain_0003.parquet", meta)
+    assert collect.database_digest(tmp_path / "c")[0] != reference
+    write_table(
+        rows[:4] + rows[4:], tmp_path / "d" / "terrain_0003.parquet", file_metadata(2 * np.eye(3), np.eye(4))
+    )
+    assert collect.database_digest(tmp_path / "d")[0] != collect.database_digest(tmp_path / "c")[0]

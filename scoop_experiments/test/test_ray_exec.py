@@ -182,6 +182,9 @@ def two_nodes(root: str) -> None:
 def test_embedded_ray_gives_the_same_files_and_survives_a_killed_worker(reference, tmp_path) -> None:
     _in_loopback_namespace("embedded", str(tmp_path))
     assert _rows(tmp_path / "db2") == _rows(reference["db"])
+    digest = json.loads((reference["db"] / "digest.json").read_text())
+    assert json.loads((tmp_path / "db2" / "digest.json").read_text()) == digest  # what a user compares
+    assert len(digest["terrains"]) == 3
     assert _rows(tmp_path / "killed") == _rows(reference["db"])
     assert _trials(tmp_path / "cl2" / "cl") == _trials(reference["cl"])
     assert _task_rows(tmp_path / "cl2" / "cl") == _task_rows(reference["cl"])
