@@ -20,6 +20,7 @@ from scoop_description.tf_tree import (
 from scoop_description.transforms import matrix_from_pose
 from scoop_description.urdf import cell_urdf, link_transform
 from scoop_planner.ur5e_kinematics import UR5eKinematics
+from scoop_sim.kinematics import site_pose
 from scoop_sim.scene import build_model
 
 EDGES = static_transforms(CELL)
@@ -44,9 +45,7 @@ def test_the_trees_tray_frame_is_the_simulators_world():
     for q in np.random.default_rng(4).uniform(-2.5, 2.5, (3, 6)):
         d.qpos[:6] = q
         mujoco.mj_kinematics(m, d)
-        s = m.site("scoop_tip").id
-        T_tip = np.eye(4)
-        T_tip[:3, :3], T_tip[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
+        T_tip = site_pose(d, m.site("scoop_tip").id)
         np.testing.assert_allclose(lookup(EDGES + arm_transforms(q), TRAY, SCOOP_TIP), T_tip, atol=1e-6)
         # the shipped URDF (scoop_description/urdf) puts scoop_tip there too
         T_tray_tip = np.linalg.inv(link_transform(URDF, q, TRAY)) @ link_transform(URDF, q, SCOOP_TIP)

@@ -112,8 +112,9 @@ def controller(ros_domain_id, request):
         proc.wait(timeout=10)
 
 
-@pytest.fixture
-def driver(graph, ros_node, controller):
+def _lifecycle_driver(graph, ros_node):
+    """The driver (unconfigured) with the retraction and timeouts these tests measure, and its
+    action client."""
     g = graph.start(
         [
             {
@@ -131,7 +132,12 @@ def driver(graph, ros_node, controller):
             }
         ]
     )
-    client = wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+    return g, wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
+
+
+@pytest.fixture
+def driver(graph, ros_node, controller):
+    g, client = _lifecycle_driver(graph, ros_node)
     activate(ros_node)  # a lifecycle node: it executes nothing until activated
     params = wait_for_service(ros_node, GetParameters, "/cartesian_compliance_controller/get_parameters", 60)
     return g, client, params
@@ -417,27 +423,6 @@ def _change_state(ros_node, transition: int) -> bool:
         return call(client, request, 60).success
     finally:
         ros_node.destroy_client(client)
-
-
-def _lifecycle_driver(graph, ros_node):
-    g = graph.start(
-        [
-            {
-                "package": "scoop_arm_driver",
-                "executable": "arm_driver_node",
-                "name": "scoop_arm_driver",
-                "parameters": [
-                    {
-                        "retract_height": 0.1,
-                        "retract_speed": 0.2,
-                        "settle_time": 1.0,
-                        "state_timeout": STATE_TIMEOUT,
-                    }
-                ],
-            }
-        ]
-    )
-    return g, wait_for_action(ros_node, ExecuteScoop, "/scoop_arm_driver/execute_scoop", timeout=60)
 
 
 def test_the_driver_commands_nothing_until_activated_and_retracts_when_deactivated(

@@ -219,7 +219,9 @@ def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
     assert all(running.alive(name) for name in running.names)
 
 
-def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
+def _capture_node(graph, ros_node, **parameters):
+    """scoop_capture alone with ``parameters``, fed a synthetic scoop by a FakeCamera; its
+    camera and capture client once the node subscribes the camera."""
     rgb, depth = render(SyntheticScoop().cloud(cell.T_tray_measure_cell()), floor_z=0.05)
     camera = FakeCamera(ros_node)
     camera.show(rgb, depth)
@@ -229,12 +231,17 @@ def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
                 "package": "scoop_perception",
                 "executable": "capture_node",
                 "name": "scoop_capture",
-                "parameters": [{"camera_info_topic": "/nobody/camera_info"}],
+                "parameters": [parameters],
             }
         ]
     )
     capture = wait_for_service(ros_node, CaptureObservation, "/scoop_capture/capture", 60)
     camera.wait_subscribed()
+    return camera, capture
+
+
+def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
+    _camera, capture = _capture_node(graph, ros_node, camera_info_topic="/nobody/camera_info")
     # The timeout covers the first image pair under load (CI runs two test workers); the
     # node then waits what is left of it for a camera_info that never comes.
     reply = call(capture, CaptureObservation.Request(timeout=10.0))
@@ -245,21 +252,7 @@ def test_capture_without_camera_info_says_so(graph, ros_node) -> None:
 def test_capture_takes_the_camera_pose_from_tf_when_told(graph, ros_node) -> None:
     """camera_pose_source tf: T_tray_camera is tray -> the image's frame on /tf_static (a
     hand-eye calibration's), not cell.yaml's; without that transform the capture says so."""
-    rgb, depth = render(SyntheticScoop().cloud(cell.T_tray_measure_cell()), floor_z=0.05)
-    camera = FakeCamera(ros_node)
-    camera.show(rgb, depth)
-    graph.start(
-        [
-            {
-                "package": "scoop_perception",
-                "executable": "capture_node",
-                "name": "scoop_capture",
-                "parameters": [{"camera_pose_source": "tf"}],
-            }
-        ]
-    )
-    capture = wait_for_service(ros_node, CaptureObservation, "/scoop_capture/capture", 60)
-    camera.wait_subscribed()
+    _camera, capture = _capture_node(graph, ros_node, camera_pose_source="tf")
     reply = call(capture, CaptureObservation.Request(timeout=10.0))
     assert reply.error_code == CaptureObservation.Response.TRANSFORM_UNAVAILABLE, reply.error_msg
     assert "tray -> camera_color_optical_frame" in reply.error_msg

@@ -1,4 +1,5 @@
-"""Inverse kinematics of the scoop_tip site by damped least squares on MuJoCo's Jacobians."""
+"""A site's pose, and inverse kinematics of the scoop_tip site by damped least squares on
+MuJoCo's Jacobians."""
 
 from __future__ import annotations
 
@@ -7,6 +8,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from scoop_sim.errors import UnreachableError
+
+
+def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
+    """T_world_site (4x4) of site id ``site`` after mj_kinematics / mj_forward on ``data``."""
+    T = np.eye(4)
+    T[:3, :3] = data.site_xmat[site].reshape(3, 3)
+    T[:3, 3] = data.site_xpos[site]
+    return T
 
 
 def solve_ik(

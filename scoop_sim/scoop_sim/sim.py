@@ -32,7 +32,7 @@ from scoop_sim import bowl
 from scoop_sim.appearance import TerrainPainter
 from scoop_sim.errors import InvalidSpecError
 from scoop_sim.impedance import ImpedanceController, Stiffness
-from scoop_sim.kinematics import solve_ik
+from scoop_sim.kinematics import site_pose, solve_ik
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.robot import JOINT_NAMES
 from scoop_sim.scene import TIMESTEP, build_model
@@ -157,10 +157,7 @@ class ScoopSim:
 
     def tool_pose(self) -> np.ndarray:
         """T_tray_tool (4x4): the scoop_tip frame now."""
-        T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[self._site]
-        return T
+        return site_pose(self.data, self._site)
 
     def joint_positions(self) -> np.ndarray:
         """(6,) rad in JOINT_NAMES order."""

@@ -9,6 +9,7 @@ import pytest
 from scoop_description import CELL
 from scoop_description.kinematics import fk_base_flange
 from scoop_description.transforms import matrix_from_pose
+from scoop_sim.kinematics import site_pose
 from scoop_sim.scene import build_model, camera_fovy
 from scoop_sim.sim import Q_READY
 
@@ -37,9 +38,7 @@ def test_mjcf_kinematics_match_the_dh_table_and_cell_tool_frame():
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = d.xmat[b].reshape(3, 3), d.xpos[b]
         np.testing.assert_allclose(T, T_tray_base @ fk_base_flange(q), atol=1e-9)
-        s = m.site("scoop_tip").id
-        T_tip = np.eye(4)
-        T_tip[:3, :3], T_tip[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
+        T_tip = site_pose(d, m.site("scoop_tip").id)
         np.testing.assert_allclose(np.linalg.inv(T) @ T_tip, matrix_from_pose(CELL.T_flange_tip), atol=1e-6)
 
 
