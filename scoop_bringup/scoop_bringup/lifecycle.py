@@ -35,6 +35,11 @@ TRANSITION_LABELS = {
     Transition.TRANSITION_CONFIGURE: "configure",
     Transition.TRANSITION_ACTIVATE: "activate",
 }
+# The primary state each bring-up transition ends in when it succeeds.
+TRANSITION_GOALS = {
+    Transition.TRANSITION_CONFIGURE: State.PRIMARY_STATE_INACTIVE,
+    Transition.TRANSITION_ACTIVATE: State.PRIMARY_STATE_ACTIVE,
+}
 
 
 class LifecycleError(BringupError):

@@ -43,6 +43,7 @@ from scoop_bringup.lifecycle import (
     EXIT_INTERRUPTED,
     EXIT_NOT_FOUND,
     EXIT_OK,
+    TRANSITION_GOALS,
     TRANSITION_LABELS,
     LifecycleError,
     RespawnWatch,
@@ -176,15 +177,14 @@ class LifecycleClient:
         return int(answer.current_state.id), str(answer.current_state.label)
 
     def _moved_on(self, transition: int) -> ChangeState.Response | None:
-        """A change_state answer lost on the way back: once the node's state no longer asks for
-        ``transition``, the transition ran (its answer: success true). None while it still does
-        or is in the transition (configuring, ...), or when get_state is silent too."""
+        """A change_state answer lost on the way back: once the node is in the state
+        ``transition`` ends in (TRANSITION_GOALS), it ran (its answer: success true). None while
+        the node is elsewhere (before or in the transition), or when get_state is silent too."""
         try:
-            state_id, label = self.state(RESEND_S)
-            moved = next_transition(self.name, state_id, label) != transition
+            state_id, _label = self.state(RESEND_S)
         except LifecycleError:
-            return None  # silent, or in a transition state: keep waiting for the answer
-        return ChangeState.Response(success=True) if moved else None
+            return None  # silent too: keep waiting for the answer
+        return ChangeState.Response(success=True) if state_id == TRANSITION_GOALS.get(transition) else None
 
     def bring_up(self, timeout: float) -> list[str]:
         """Configure (if unconfigured) and activate the node; the states and transitions passed
