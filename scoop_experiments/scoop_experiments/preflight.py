@@ -78,7 +78,11 @@ class CellExpectation:
     controller_manager: str  # e.g. /controller_manager
     driver_node: str  # the arm driver's node name (lifecycle state), "" = not checked
     camera_min_rate_hz: float = 1.0
-    state_min_rate_hz: float = 10.0
+    # The driver aborts a scoop whose current_pose or wrench is older than its state_timeout
+    # (0.5 s), so 5 Hz leaves it two or three states in that time. The UR driver publishes at
+    # 500 Hz: a rate this low is a misconfigured broadcaster or feedback switch. (10 Hz failed CI:
+    # a simulator starved by a loaded machine steps in bursts and published 8.9 Hz of /clock.)
+    state_min_rate_hz: float = 5.0
     max_free_force_n: float = 5.0  # N, a zeroed sensor in free space reads below this
     wrench_frames: tuple[str, ...] = ("tool0_controller",)
 

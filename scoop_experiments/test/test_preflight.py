@@ -143,7 +143,7 @@ def test_topics_fail_on_type_rate_and_frame():
     snap.topics[EXPECT.info_topic].frame_ids = {"camera_link"}
     bad = failing(snap)
     assert "expected sensor_msgs/msg/Image" in bad[f"colour image: {EXPECT.color_topic}"]
-    assert "2.0 Hz, expected >= 10 Hz" in bad[f"joint states: {EXPECT.joint_states_topic}"]
+    assert "2.0 Hz, expected >= 5 Hz" in bad[f"joint states: {EXPECT.joint_states_topic}"]
     assert "expected 'camera_color_optical_frame'" in bad[f"camera_info: {EXPECT.info_topic}"]
 
 

@@ -482,16 +482,28 @@ class RosPorts:
                 )
         return report
 
-    def _run_trajectory(self, plan: Any, stiffness: int, max_force: float | None = None) -> ExecutionReport:
+    def _run_trajectory(
+        self,
+        plan: Any,
+        stiffness: int,
+        max_force: float | None = None,
+        replan: Callable[[], Any] | None = None,
+    ) -> ExecutionReport:
         """Run one trajectory on the arm driver; its report.
 
         A driver that answers NOT_ACTIVE (a lifecycle node not activated yet: a respawned
         driver before the graph's scoop_lifecycle brings it up again) moved nothing: the goal
         is sent again with backoff for ``wait_for_server`` s, then StageError(EXECUTION_FAILED)
         with the driver's sentence. A goal the driver rejects (it runs another client's scoop:
-        this node's previous process, killed mid-scoop) is sent again until ``execute_timeout``."""
+        this node's previous process, killed mid-scoop) is sent again until ``execute_timeout``.
+
+        ``replan()`` (a free move planned from the current joints) plans it anew before a goal
+        is sent again after a rejection, and once after INVALID_TRAJECTORY: the arm went on
+        moving under the other client's goal, so the old plan no longer starts where it is."""
         not_active = ExecuteScoop.Result.NOT_ACTIVE
         wait = self.config.wait_for_server
+        current = [plan]
+        stale = [False]  # the arm may have moved since ``current`` was planned
 
         def gave_up(answer: tuple[ExecutionReport, int]) -> StageError:
             return StageError(
@@ -499,18 +511,21 @@ class RosPorts:
                 f"the arm driver stayed not active for {wait:g} s: {answer[0].message}",
             )
 
+        def once() -> tuple[ExecutionReport, int]:
+            if stale[0] and replan is not None:
+                current[0], stale[0] = replan(), False
+            answer = self._run_trajectory_once(current[0], stiffness, max_force)
+            stale[0] = answer[1] == REJECTED_BUSY
+            return answer
+
         def until_active(_left: float) -> tuple[ExecutionReport, int]:
             return retry_while_busy(
-                lambda _l: self._run_trajectory_once(plan, stiffness, max_force),
-                lambda answer: answer[1] == not_active,
-                wait,
-                self.stop,
-                gave_up,
+                lambda _l: once(), lambda answer: answer[1] == not_active, wait, self.stop, gave_up
             )
 
         # A driver still running another client's scoop (this mission node's previous process,
         # killed mid-scoop) rejects the goal until that scoop ends, within execute_timeout.
-        report, _ = retry_while_busy(
+        report, code = retry_while_busy(
             until_active,
             lambda answer: answer[1] == REJECTED_BUSY,
             self.config.execute_timeout,
@@ -520,6 +535,9 @@ class RosPorts:
                 f"the arm driver kept rejecting the goal for {self.config.execute_timeout:g} s: {answer[0].message}",
             ),
         )
+        if code == ExecuteScoop.Result.INVALID_TRAJECTORY and replan is not None:
+            stale[0] = True
+            report, code = until_active(wait)
         return report
 
     def _run_trajectory_once(
@@ -651,15 +669,20 @@ class RosPorts:
         self._free_move(self._plan_to_measure, "move to the measuring pose", max_force=force)
 
     def _free_move(self, client, what: str, max_force: float | None) -> None:
-        """Plan (``client``: a PlanToMeasure service) and run a slow free move from the current joints."""
-        q = self._current_joints()
-        req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
-        res = self._call(
-            client, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, what, stateless=True,
-        )  # fmt: skip
-        if res.error_code != PlanToMeasure.Response.SUCCESS:
-            raise StageError(MissionCode.PLANNING_FAILED, f"{what} ({res.error_code}): {res.error_msg}")
-        report = self._run_trajectory(res.trajectory, ScoopAction.STIFFNESS_HARD, max_force=max_force)
+        """Plan (``client``: a PlanToMeasure service) and run a slow free move from the current
+        joints (planned again from where the arm is if the driver was busy moving it)."""
+
+        def plan() -> Any:
+            q = self._current_joints()
+            req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
+            res = self._call(
+                client, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, what, stateless=True,
+            )  # fmt: skip
+            if res.error_code != PlanToMeasure.Response.SUCCESS:
+                raise StageError(MissionCode.PLANNING_FAILED, f"{what} ({res.error_code}): {res.error_msg}")
+            return res.trajectory
+
+        report = self._run_trajectory(plan(), ScoopAction.STIFFNESS_HARD, max_force=max_force, replan=plan)
         if not report.ok:
             raise StageError(MissionCode.EXECUTION_FAILED, f"{what}: {report.message}")
 

@@ -224,3 +224,40 @@ def test_a_driver_still_running_a_dead_clients_scoop_is_asked_again_until_it_is_
         ports._run_trajectory("plan", 1)
     assert err.value.code == MissionCode.EXECUTION_FAILED
     assert "kept rejecting the goal for 0.5 s" in str(err.value)
+
+
+def test_a_free_move_is_planned_again_from_where_the_busy_driver_left_the_arm():
+    """The respawned node's recovery move was planned while the dead process's move still ran
+    (CI: "the trajectory starts 0.300 m from the arm's current pose"): after each rejection the
+    move is planned anew before it is sent, and once more after INVALID_TRAJECTORY; a scoop
+    (no replan) is sent as it was."""
+    from scoop_planner.mission import ExecutionReport
+    from scoop_planner.mission_ports import REJECTED_BUSY
+
+    R = ExecuteScoop.Result
+    busy = (ExecutionReport(False, False, "rejected the scoop goal (it is executing another)"), REJECTED_BUSY)
+    done = (ExecutionReport(True, True, ""), R.SUCCESS)
+    moved = (ExecutionReport(False, False, "code 5: the trajectory starts 0.300 m from the arm's pose"), 5)
+    ports = _ports(_RespawningServer())
+    plans = iter(["plan from here", "plan from there", "plan from the end"])
+    sent: list[str] = []
+
+    def run(answers):
+        answers = iter(answers)
+
+        def once(plan, stiffness, max_force):
+            sent.append(plan)
+            return next(answers)
+
+        return once
+
+    ports._run_trajectory_once = run([busy, busy, done])
+    assert ports._run_trajectory(next(plans), 1, replan=lambda: next(plans)).ok
+    assert sent == ["plan from here", "plan from there", "plan from the end"]
+    sent.clear()
+    ports._run_trajectory_once = run([moved, done])
+    assert ports._run_trajectory("stale", 1, replan=lambda: "fresh").ok
+    assert sent == ["stale", "fresh"]
+    sent.clear()
+    ports._run_trajectory_once = run([busy, done])
+    assert ports._run_trajectory("scoop", 1).ok and sent == ["scoop", "scoop"]
