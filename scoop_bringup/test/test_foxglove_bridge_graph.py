@@ -5,6 +5,7 @@ frames whose payloads are the published messages' CDR bytes (rclpy deserializes 
 from __future__ import annotations
 
 import json
+import re
 import socket
 import struct
 import threading
@@ -58,6 +59,30 @@ class Session:
         self.ops: list[str] = []
         self.channels: dict[str, dict] = {}
         self.frames: dict[int, list[tuple[int, bytes]]] = {}
+        self.subscriptions: dict[int, int] = {}  # subscription id -> channel id, asked for
+
+    def subscribe(self, ids: dict[str, int]) -> None:
+        """Subscribe to the channels of ``ids`` (topic -> subscription id)."""
+        wanted = {i: self.channels[t]["id"] for t, i in ids.items()}
+        self.subscriptions.update(wanted)
+        self._send_subscribe(wanted)
+
+    def _send_subscribe(self, wanted: dict[int, int]) -> None:
+        subscriptions = [{"id": i, "channelId": c} for i, c in wanted.items()]
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+
+    def _on_status(self, message: str) -> None:
+        # foxglove-sdk sends a channel's advertise before it enters the connection's channel
+        # table (ConnectedClient::advertise_channels), so on a loaded machine a subscribe answering
+        # the advertise can arrive first and be refused; the channel is there a moment later.
+        match = re.fullmatch(r"Unknown channel ID: (\d+)", message)
+        if match is None:
+            return
+        refused = int(match.group(1))
+        again = {i: c for i, c in self.subscriptions.items() if c == refused}
+        if again and refused in {c["id"] for c in self.channels.values()}:
+            time.sleep(0.1)
+            self._send_subscribe(again)
 
     def pump(self, until, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout
@@ -78,6 +103,8 @@ class Session:
             self.ops.append(doc["op"])
             if doc["op"] == "advertise":
                 self.channels.update({c["topic"]: c for c in doc["channels"]})
+            elif doc["op"] == "status":
+                self._on_status(doc["message"])
             elif doc["op"] == "unadvertise":
                 gone = set(doc["channelIds"])
                 self.channels = {t: c for t, c in self.channels.items() if c["id"] not in gone}
@@ -120,16 +147,7 @@ def test_a_foxglove_client_receives_outcomes_and_camera_images_as_published(grap
         image.header.frame_id = "camera_color_optical_frame"
         image.header.stamp.sec = 1234
         ids = {OUTCOMES: 1, IMAGE: 2}
-        ws.send(
-            json.dumps(
-                {
-                    "op": "subscribe",
-                    "subscriptions": [
-                        {"id": i, "channelId": session.channels[t]["id"]} for t, i in ids.items()
-                    ],
-                }
-            )
-        )
+        session.subscribe(ids)
         stop = threading.Event()
 
         def stream() -> None:  # a camera: volatile, so frames before the bridge subscribed are lost
