@@ -95,6 +95,18 @@ class PoseLog:
                 raise TimeoutError(f"no current_pose within {timeout} s")
             time.sleep(0.01)
 
+    def reaches(self, z: float, timeout: float = 5.0) -> float:
+        """The highest z received within ``timeout`` s, returning as soon as one is above ``z``:
+        the driver reports a retraction once it has streamed it, and the compliant controller
+        follows the targets with a lag that a loaded machine stretches (CI: 0.078 of 0.08 m up
+        0.5 s after the result)."""
+        end = time.monotonic() + timeout
+        highest = -np.inf
+        while True:
+            highest = max(highest, self.now())
+            if highest > z or time.monotonic() > end:
+                return highest
+
 
 @pytest.fixture
 def controller(ros_domain_id, request):
@@ -184,8 +196,7 @@ def test_force_limit_aborts_and_retracts(driver, ros_node) -> None:
     assert res.result.peak_force > 15.0
     z = log.since(t0)
     z_low = z.min()
-    time.sleep(0.5)
-    assert log.now() > z_low + 0.09  # retracted 0.1 m up from where it stopped
+    assert log.reaches(z_low + 0.09) > z_low + 0.09  # retracted 0.1 m up from where it stopped
     assert z_low > START[2] - 0.03  # stopped well before the trajectory's bottom (0.04 m)
 
 
@@ -245,8 +256,8 @@ def test_a_wrench_that_stops_mid_scoop_aborts_and_retracts(driver, ros_node) -> 
     assert res.status == GoalStatus.STATUS_ABORTED
     assert res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE and "while streaming" in res.result.error_msg
     assert "retracted" in res.result.error_msg and res.result.duration < 8.0
-    time.sleep(0.5)
-    assert log.now() > log.since(t0).min() + 0.08  # retracted up from where it stopped
+    z_low = log.since(t0).min()
+    assert log.reaches(z_low + 0.08) > z_low + 0.08  # retracted up from where it stopped
 
 
 def _approach_dip(depth: float, duration: float) -> ScoopTrajectory:

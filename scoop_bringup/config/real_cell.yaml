@@ -109,6 +109,9 @@ nodes:
       - package://scoop_planner/config/mission.yaml
       - joint_states_topic: /joint_states
         timeouts.wait_for_server: 30.0    # a respawned scorer or driver needs ~10 s to serve again
+        # the early capture's arm model (spheres on the DH links) holds the simulated arm; the real
+        # UR5e's links sit up to 0.14 m off those lines: capture after the move until it is checked
+        observe.early_capture: false
     required: true
     respawn: true
     respawn_delay: 1.0

@@ -9,9 +9,12 @@ trip, each with float32 patches (the former transport) against packed ones (issu
 2. **Mission**: ``scoop_mission`` on the sim graph with an unreachable B (1 m^3), so every one of
    ``--attempts`` attempts runs; per-stage medians from the mission's record, and the median
    overhead outside arm motion (every stage but ``move`` and ``execute``) against the 1.0 s
-   target. ``--baseline`` runs the same mission first with ``patches.packed: false`` (float32
-   both ways) for the before / after; ``--camera-rates 2 6`` runs it once per simulated camera
-   rate (each capture waits for a frame newer than its request).
+   target, and how much of observe..plan ran during the move (early capture). ``--baseline``
+   runs the same mission first as it was before: float32 patches both ways and the capture
+   after the move's end (``patches.packed: false``, ``observe.early_capture: false``), then
+   packed patches with the capture after the move, for the before / after of each change;
+   ``--camera-rates 2 6`` runs it once per simulated camera rate (each capture waits for a
+   frame newer than its request).
 
     python -m scoop_experiments.overhead_bench [--rounds 8] [--attempts 10] [--baseline] [--skip-mission]
 
@@ -27,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -38,7 +42,7 @@ from scoop_experiments.scoring_load_bench import N_PATCHES, PER_PATCH, full_grid
 from scoop_model.cli_args import float_in, int_in
 from scoop_model.conversions import request_to_msg
 from scoop_msgs.srv import ScoreActions
-from scoop_planner.mission import MOTION_STAGES, STAGES, overhead
+from scoop_planner.mission import MOTION_STAGES, OVERLAP, STAGES, overhead
 from scoop_planner.mission_record import read_record
 
 ROUND_TRIP_TARGET_S = 0.25
@@ -92,26 +96,48 @@ def round_trips(rounds: int, domain_id: int) -> dict[str, list[float]]:
     return times
 
 
-def _graph_file(packed: bool, directory: Path, camera_rate: float | None = None) -> Path:
-    """sim_mission.yaml with the mission node's patches.packed set (and the sim's camera_rate)."""
+@dataclass(frozen=True)
+class Variant:
+    """One mission run of the bench: the mission node's transport and capture timing."""
+
+    packed: bool = True  # patches.packed
+    early_capture: bool = True  # observe.early_capture
+    camera_rate: float | None = None  # the simulator's camera_rate, Hz (None: the graph's)
+
+    @property
+    def key(self) -> str:
+        return f"packed_{self.packed}_early_{self.early_capture}_camera_{self.camera_rate}".lower()
+
+    @property
+    def label(self) -> str:
+        label = "packed patches" if self.packed else "float32 patches"
+        label += ", early capture" if self.early_capture else ", capture after the move"
+        return label + (f", camera {self.camera_rate:g} Hz" if self.camera_rate is not None else "")
+
+
+def _graph_file(variant: Variant, directory: Path) -> Path:
+    """sim_mission.yaml with the mission node's patches.packed and observe.early_capture set (and
+    the sim's camera_rate)."""
     graph = yaml.safe_load(Path(resolve_graph("sim_mission")).read_text())
     for entry in graph["nodes"]:
         if entry.get("name") == "scoop_mission":
-            entry.setdefault("parameters", []).append({"patches.packed": packed})
-        if entry.get("name") == "scoop_sim" and camera_rate is not None:
-            entry.setdefault("parameters", []).append({"camera_rate": camera_rate})
-    path = directory / f"sim_mission_packed_{str(packed).lower()}_camera_{camera_rate}.yaml"
+            entry.setdefault("parameters", []).append(
+                {"patches.packed": variant.packed, "observe.early_capture": variant.early_capture}
+            )
+        if entry.get("name") == "scoop_sim" and variant.camera_rate is not None:
+            entry.setdefault("parameters", []).append({"camera_rate": variant.camera_rate})
+    path = directory / f"sim_mission_{variant.key}.yaml"
     path.write_text(yaml.safe_dump(graph, sort_keys=False))
     return path
 
 
 def mission_stage_times(
-    packed: bool, attempts: int, seed: int, directory: Path, camera_rate: float | None = None
+    variant: Variant, attempts: int, seed: int, directory: Path
 ) -> list[dict[str, float]]:
     """Run scoop_mission on the sim graph (B unreachable) and read each attempt's stage times (s)."""
-    out = directory / f"mission_packed_{str(packed).lower()}_camera_{camera_rate}"
+    out = directory / f"mission_{variant.key}"
     cmd = [
-        "scoop_mission", "--graph", str(_graph_file(packed, directory, camera_rate)), "--threshold", "1.0",
+        "scoop_mission", "--graph", str(_graph_file(variant, directory)), "--threshold", "1.0",
         "--budget", str(attempts), "--seed", str(seed), "--mission-id", "overhead", "--out", str(out),
     ]  # fmt: skip
     print(f"[overhead_bench] {' '.join(cmd)}", flush=True)
@@ -133,8 +159,10 @@ def print_stage_table(label: str, rows: list[dict[str, float]]) -> float:
     print(f"{label}: {len(rows)} attempts, per-stage medians (s):")
     print("  " + " ".join(f"{s:>8}" for s in STAGES))
     print("  " + " ".join(f"{medians[s]:8.3f}" if s in medians else f"{'-':>8}" for s in STAGES))
+    during = [r.get(OVERLAP, 0.0) for r in rows]
+    print(f"  of observe..plan during the move (early capture): {summary(during, 3)}")
     values = [overhead(r) for r in rows]
-    print(f"  overhead outside arm motion ({', '.join(MOTION_STAGES)}): {summary(values, 3)}")
+    print(f"  overhead outside arm motion ({', '.join(MOTION_STAGES)}, less the above): {summary(values, 3)}")
     return statistics.median(values)
 
 
@@ -145,7 +173,12 @@ def main(argv: list[str] | None = None) -> int:
         "--attempts", type=int_in(1, 100), default=10, help="mission attempts per variant (default 10)"
     )
     ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=2, help="terrain seed of the mission")
-    ap.add_argument("--baseline", action="store_true", help="also run the mission with float32 patches first")
+    ap.add_argument(
+        "--baseline",
+        action="store_true",
+        help="first run the mission as before: float32 patches and capture after the move, then packed "
+        "patches with capture after the move",
+    )
     ap.add_argument("--skip-mission", action="store_true", help="only the round trip")
     ap.add_argument("--skip-round-trip", action="store_true", help="only the mission")
     ap.add_argument(
@@ -161,15 +194,13 @@ def main(argv: list[str] | None = None) -> int:
         round_trips(args.rounds, args.domain_id)
     if args.skip_mission:
         return 0
-    runs = [(False, None)] if args.baseline else []
-    runs += [(True, rate) for rate in (args.camera_rates or [None])]
+    runs = [Variant(packed=False, early_capture=False), Variant(early_capture=False)] if args.baseline else []
+    runs += [Variant(camera_rate=rate) for rate in (args.camera_rates or [None])]
     medians = {}
     with tempfile.TemporaryDirectory(prefix="overhead_bench-") as tmp:
-        for packed, rate in runs:
-            label = "packed patches" if packed else "float32 patches (former transport)"
-            label += f", camera {rate:g} Hz" if rate is not None else ""
-            rows = mission_stage_times(packed, args.attempts, args.seed, Path(tmp), rate)
-            medians[label] = print_stage_table(label, rows)
+        for variant in runs:
+            rows = mission_stage_times(variant, args.attempts, args.seed, Path(tmp))
+            medians[variant.label] = print_stage_table(variant.label, rows)
     for label, value in medians.items():
         verdict = "meets" if value <= OVERHEAD_TARGET_S else "misses"
         print(f"median overhead {value:.2f} s ({label}) {verdict} the {OVERHEAD_TARGET_S} s target")

@@ -15,3 +15,6 @@ float64 record    # appending the outcome to the mission record (fsync) and publ
 float64 move      # arm motion before the capture: the free move to the observing pose that
                   # clears the camera's view (0 when the arm was there; NaN: not timed, as in
                   # records written before this field)
+float64 overlap   # of observe, patches, score, rank and plan: the part that ran while the arm still
+                  # moved to the observing pose (early capture); the overhead outside arm motion
+                  # is every stage but move and execute, less this (NaN: not timed, older records)

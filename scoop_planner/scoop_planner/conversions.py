@@ -32,7 +32,7 @@ from scoop_perception.conversions import (
 from scoop_perception.observation import Observation
 from scoop_perception.patches import packed_from_flat, unpack_patches
 from scoop_planner.errors import PlannerError
-from scoop_planner.mission import STAGES, Action, Attempt, Decision, OutcomeCode
+from scoop_planner.mission import TIMING_KEYS, Action, Attempt, Decision, OutcomeCode
 from scoop_planner.views import colour_map, posterior_maps, ramp, scoop_arrow, top_candidates
 
 # == mission node =================================================================================
@@ -68,13 +68,13 @@ BELIEF_FIELDS = (
 
 
 def stage_times_to_msg(timings: dict[str, float]) -> StageTimes:
-    """An attempt's stage times (s, keys of STAGES) as StageTimes; NaN for a stage not in ``timings``."""
-    return StageTimes(**{stage: float(timings.get(stage, math.nan)) for stage in STAGES})
+    """An attempt's stage times (s, keys of TIMING_KEYS) as StageTimes; NaN for a key not in ``timings``."""
+    return StageTimes(**{key: float(timings.get(key, math.nan)) for key in TIMING_KEYS})
 
 
 def stage_times_from_msg(msg: StageTimes) -> dict[str, float]:
     """The stage times (s) of a StageTimes message; stages that are NaN are left out."""
-    times = {stage: float(getattr(msg, stage)) for stage in STAGES}
+    times = {key: float(getattr(msg, key)) for key in TIMING_KEYS}
     return {k: v for k, v in times.items() if not math.isnan(v)}
 
 

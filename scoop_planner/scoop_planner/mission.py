@@ -56,6 +56,12 @@ MAX_GAMMA = 100.0  # the largest UCB weight a goal may ask for (as the node's de
 STAGES = ("move", "observe", "patches", "score", "rank", "plan", "execute", "measure", "record")
 # The stages that are arm motion; the rest is the attempt's overhead (issue: under 1 s).
 MOTION_STAGES = ("move", "execute")
+# Attempt.timings key beside the stages (StageTimes field): s of observe, patches, score, rank and
+# plan that ran while the arm still moved to the observing pose (the ports' early capture).
+OVERLAP = "overlap"
+TIMING_KEYS = (*STAGES, OVERLAP)
+# The stages that may run during the move to the observing pose.
+DURING_MOVE = ("observe", "patches", "score", "rank", "plan")
 
 
 class StageError(PlannerError):
@@ -236,15 +242,27 @@ class Decision:
 
 def format_stage_times(timings: dict[str, float]) -> str:
     """One attempt's stage times as a line, in stage order: ``move 5.90 s, observe 0.41 s, ...,
-    total 19.80 s (overhead outside arm motion 1.22 s)``; stages not in ``timings`` are left out."""
+    total 19.80 s (overhead outside arm motion 1.22 s)``; stages not in ``timings`` are left out;
+    time spent during the move is said (``1.31 s of it during the move``) and counted once."""
     parts = [f"{stage} {timings[stage]:.2f} s" for stage in STAGES if stage in timings]
-    total = sum(timings.get(stage, 0.0) for stage in STAGES)
+    during = timings.get(OVERLAP, 0.0)
+    if during > 0:
+        parts.append(f"{during:.2f} s of observe to plan during the move")
+    total = sum(timings.get(stage, 0.0) for stage in STAGES) - during
     return ", ".join([*parts, f"total {total:.2f} s (overhead outside arm motion {overhead(timings):.2f} s)"])
 
 
 def overhead(timings: dict[str, float]) -> float:
-    """An attempt's time outside arm motion (s): every stage but MOTION_STAGES."""
-    return float(sum(v for stage, v in timings.items() if stage in STAGES and stage not in MOTION_STAGES))
+    """An attempt's time outside arm motion (s): every stage but MOTION_STAGES, less what of
+    them ran during the move (``timings[OVERLAP]``)."""
+    busy = sum(v for stage, v in timings.items() if stage in STAGES and stage not in MOTION_STAGES)
+    return float(busy - timings.get(OVERLAP, 0.0))
+
+
+def overlap(move: float, observe_offset: float, during: float) -> float:
+    """The seconds of observe..plan (``during`` s in all, started ``observe_offset`` s after the
+    move's start) that ran before the move of ``move`` s ended."""
+    return float(min(max(move - observe_offset, 0.0), during))
 
 
 class MissionPorts(Protocol):
@@ -532,12 +550,40 @@ class Mission:
         n = self.executed + 1
         timings: dict[str, float] = {}
         self._stage("observing")
-        clear_view = getattr(self.ports, "clear_view", None)  # ports whose arm may block the camera
-        if clear_view is not None:
-            t0 = time.perf_counter()
+        # Ports whose arm may block the camera move it away first. With begin_clear_view the
+        # move goes on while the mission observes, scores and plans (from where it ends); it
+        # must end before the scoop runs, and before the attempt is left in any other way.
+        begin = getattr(self.ports, "begin_clear_view", None)
+        clear_view = getattr(self.ports, "clear_view", None)
+        t_move = time.perf_counter()
+        moving = None
+        if begin is not None:
+            moving = begin()
+            if moving is None:
+                timings["move"] = time.perf_counter() - t_move
+            else:
+                moving.wait_clear()
+        elif clear_view is not None:
             clear_view()
-            timings["move"] = time.perf_counter() - t0
+            timings["move"] = time.perf_counter() - t_move
+        try:
+            return self._observe_and_scoop(n, timings, moving, t_move)
+        finally:
+            if moving is not None:
+                moving.join()  # returns at once when the move ended
+
+    def _end_move(self, moving: Any, timings: dict[str, float], t_move: float, t_observe: float) -> None:
+        """Wait for the move to the observing pose to end: its time and the overlap into ``timings``."""
+        move = moving.finish()
+        timings["move"] = move
+        during = sum(timings.get(stage, 0.0) for stage in DURING_MOVE)
+        timings[OVERLAP] = overlap(move, t_observe - t_move, during)
+
+    def _observe_and_scoop(
+        self, n: int, timings: dict[str, float], moving: Any, t_move: float
+    ) -> MissionResult | None:
         t0 = time.perf_counter()
+        t_observe = t0
         observation = self.ports.observe()
         timings["observe"] = time.perf_counter() - t0
         if self.should_cancel():
@@ -555,6 +601,9 @@ class Mission:
         candidates: list[tuple[int, int, Action, float]] = []  # (grid index, rank, action, surface z)
         seen: set[tuple[float, float, float, float]] = set()
         plan_first = getattr(self.ports, "plan_first", None) if self.batch_planning else None
+        if moving is not None and plan_first is None:  # one plan at a time: from where the arm is
+            self._end_move(moving, timings, t_move, t_observe)
+            moving = None
         for rank in range(ranking.order.size):
             if len(candidates) >= (max(self.max_screen_tries, tries) if plan_first is not None else tries):
                 break
@@ -565,7 +614,8 @@ class Mission:
                 seen.add(key)
                 candidates.append((index, rank, action, float(surface[self.grid.patch_index[index]])))
         if plan_first is not None:  # one request: the planner screens and plans down the list
-            found = plan_first([c[2] for c in candidates], [c[3] for c in candidates], tries)
+            start = {} if moving is None else {"start_joints": moving.end_joints}
+            found = plan_first([c[2] for c in candidates], [c[3] for c in candidates], tries, **start)
             failures = list(found.failures)
             if found.index >= 0:
                 plan = found.plan
@@ -578,6 +628,8 @@ class Mission:
                     break
                 failures.append(answer.code or "failed")
         timings["plan"] = time.perf_counter() - t
+        if moving is not None:
+            self._end_move(moving, timings, t_move, t_observe)
         if plan is None:  # report the best-ranked action
             index, rank = ranking.best(0), 0
         if self.decided is not None:

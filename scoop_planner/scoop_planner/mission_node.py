@@ -214,6 +214,23 @@ PARAMETERS = (
         "(at the measuring pose it hides about a sixth of the tray)",
     ),
     Param(
+        "observe.early_capture",
+        "bool",
+        _DEFAULT_PORTS.early_capture,
+        "capture as soon as the arm, moving to cell.q_observe, has left the camera's view of the "
+        "tray for good, and extract patches, score and plan during the rest of the move "
+        "(false: wait for the move's end)",
+    ),
+    Param(
+        "observe.arm_radius",
+        "float",
+        _DEFAULT_PORTS.arm_radius,
+        "m, radius of the spheres along the arm's DH links that must leave the camera's view of the "
+        "tray before an early capture (0.08 holds the simulated arm; the real UR5e's links sit up to "
+        "0.14 m off those lines)",
+        range=(0.0, 0.5),
+    ),
+    Param(
         "cell.q_observe",
         "float[]",
         list(_DEFAULT_PORTS.q_observe),
@@ -508,6 +525,8 @@ class MissionNode(Node):
             max_force=float(v("execute.max_force")),
             max_tracking_error=float(v("execute.max_tracking_error")),
             clear_view=bool(v("observe.clear_view")),
+            early_capture=bool(v("observe.early_capture")),
+            arm_radius=float(v("observe.arm_radius")),
             packed_patches=bool(v("patches.packed")),
             q_observe=tuple(float(q) for q in v("cell.q_observe")),
         )

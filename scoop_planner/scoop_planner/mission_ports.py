@@ -40,6 +40,7 @@ from scoop_perception.conversions import observation_from_msg
 from scoop_perception.errors import PerceptionError
 from scoop_perception.observation import Observation
 from scoop_planner.action_grid import ActionGrid
+from scoop_planner.camera_view import DEFAULT_ARM_RADIUS, CameraView
 from scoop_planner.conversions import (
     action_to_msg,
     float32_array,
@@ -65,6 +66,7 @@ from scoop_planner.trajectory import CODE_NAMES, JOINT_NAMES
 from scoop_planner.vol_max import HeightMap, height_map_from_cells
 
 BUSY_BACKOFF = (0.2, 3.0)  # s, first and longest wait before asking a busy server again
+VIEW_POLL_S = 0.02  # s between looks at the joint states while waiting for a clear view
 _EXEC_SCOOPED = {ExecuteScoop.Result.FORCE_LIMIT, ExecuteScoop.Result.TRACKING_ERROR}
 
 
@@ -100,6 +102,10 @@ class PortConfig:
     clear_view: bool = True
     q_observe: tuple[float, ...] = tuple(CELL.q_observe)  # rad
     at_observe_tolerance: float = 0.02  # rad, largest joint difference that counts as there
+    # Capture as soon as the arm, moving to the observing pose, has left the camera's view of the
+    # tray for good (CameraView), and score and plan during the rest of the move.
+    early_capture: bool = True
+    arm_radius: float = DEFAULT_ARM_RADIUS  # m, CameraView's spheres along the arm's DH links
 
 
 SERVER_GONE_S = 1.0  # a server unseen this long (discovery drops a dead node within ~4 s) is gone
@@ -205,6 +211,7 @@ class RosPorts:
         self._joints: JointState | None = None
         node.create_subscription(JointState, config.joint_states, self._on_joints, 10, callback_group=group)
         self.model = config.model  # the scorer's model for the running mission (set per policy)
+        self.view = CameraView(arm_radius=config.arm_radius)
 
     def destroy(self) -> None:
         self._execute.destroy()
@@ -322,6 +329,18 @@ class RosPorts:
         if self.config.clear_view and not self._at_observe():
             self._free_move(self._plan_to_observe, "move to the observing pose", max_force=None)
 
+    def begin_clear_view(self) -> ViewMove | None:
+        """Start the move to the observing pose (``config.clear_view``) and return at once: the
+        move under way (:class:`ViewMove`), or None when no move remains (the arm is there, or
+        ``config.early_capture`` is off and the move was made here, to its end)."""
+        if not self.config.early_capture:
+            self.clear_view()
+            return None
+        if not self.config.clear_view or self._at_observe():
+            return None
+        what = "move to the observing pose"
+        return ViewMove(self, lambda: self._plan_free(self._plan_to_observe, what), what)
+
     def observe(self) -> Observation:
         """Capture the tray (the mission first calls :meth:`clear_view`)."""
         req = CaptureObservation.Request()
@@ -438,10 +457,19 @@ class RosPorts:
             False, code=CODE_NAMES.get(res.error_code, str(res.error_code)), message=res.error_msg
         )
 
-    def plan_first(self, actions: list[Action], surface_z: list[float], max_plans: int) -> FirstPlan:
-        """The first feasible of the ranked ``actions``, screened and planned by the trajectory node."""
+    def plan_first(
+        self,
+        actions: list[Action],
+        surface_z: list[float],
+        max_plans: int,
+        start_joints: np.ndarray | None = None,
+    ) -> FirstPlan:
+        """The first feasible of the ranked ``actions``, screened and planned by the trajectory
+        node from ``start_joints`` (6,) rad (None: the arm's current joints)."""
         req = PlanFirstFeasible.Request()
         req.actions = [action_to_msg(a) for a in actions]
+        if start_joints is not None:
+            req.start_joints = [float(v) for v in start_joints]
         req.surface_z = float64_array(np.asarray(surface_z, dtype=np.float64))
         req.max_plans = int(max_plans)
         res = self._call(
@@ -643,6 +671,14 @@ class RosPorts:
             )
         return float(res.volume)
 
+    def latest_joints(self) -> np.ndarray | None:
+        """(6,) rad, the joints of the latest joint state; None before the first one."""
+        msg = self._joints
+        if msg is None:
+            return None
+        q = joints_from_joint_state(list(msg.name), list(msg.position), JOINT_NAMES)
+        return None if q is None else np.asarray(q, dtype=float)
+
     def _current_joints(self) -> np.ndarray:
         """(6,) rad, the arm's joints from the latest joint state (waits briefly for the first)."""
         end = time.monotonic() + self.config.wait_for_server + 5.0
@@ -668,19 +704,23 @@ class RosPorts:
         force = 2.0 * (self.config.max_force if self.config.max_force > 0 else CELL.default_max_force)
         self._free_move(self._plan_to_measure, "move to the measuring pose", max_force=force)
 
+    def _plan_free(self, client, what: str) -> ScoopTrajectory:
+        """A slow free move from the current joints, planned by ``client`` (a PlanToMeasure service)."""
+        q = self._current_joints()
+        req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
+        res = self._call(
+            client, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, what, stateless=True,
+        )  # fmt: skip
+        if res.error_code != PlanToMeasure.Response.SUCCESS:
+            raise StageError(MissionCode.PLANNING_FAILED, f"{what} ({res.error_code}): {res.error_msg}")
+        return res.trajectory
+
     def _free_move(self, client, what: str, max_force: float | None) -> None:
         """Plan (``client``: a PlanToMeasure service) and run a slow free move from the current
         joints (planned again from where the arm is if the driver was busy moving it)."""
 
-        def plan() -> Any:
-            q = self._current_joints()
-            req = PlanToMeasure.Request(start_joints=[float(v) for v in q])
-            res = self._call(
-                client, req, self.config.plan_timeout, MissionCode.PLANNING_FAILED, what, stateless=True,
-            )  # fmt: skip
-            if res.error_code != PlanToMeasure.Response.SUCCESS:
-                raise StageError(MissionCode.PLANNING_FAILED, f"{what} ({res.error_code}): {res.error_msg}")
-            return res.trajectory
+        def plan() -> ScoopTrajectory:
+            return self._plan_free(client, what)
 
         report = self._run_trajectory(plan(), ScoopAction.STIFFNESS_HARD, max_force=max_force, replan=plan)
         if not report.ok:
@@ -701,3 +741,97 @@ class RosPorts:
             raise StageError(
                 MissionCode.MEASUREMENT_FAILED, f"calibration failed ({res.error_code}): {res.error_msg}"
             )
+
+
+class ViewMove:
+    """The free move to the observing pose, run on a thread of its own, so that the mission can
+    capture as soon as the arm has left the camera's view of the tray for good and score and plan
+    during the rest of the move (PortConfig.early_capture).
+
+    "For good": the arm has passed the first sample of the planned move from which no sample
+    hides the tray (``CameraView.clear_from``; progress is the nearest sample ahead to the latest
+    joint state), and the arm as it is now hides nothing either. The move is planned in the
+    caller's thread (a planning failure raises there); a move planned again after the driver
+    rejected it (RosPorts._run_trajectory) replaces the path the view is judged on.
+    """
+
+    def __init__(self, ports: RosPorts, plan: Callable[[], ScoopTrajectory], what: str) -> None:
+        self._ports, self._plan, self._what = ports, plan, what
+        self._lock = threading.Lock()
+        self.started = time.monotonic()
+        self.ended: float | None = None
+        self.error: StageError | None = None
+        self._done = threading.Event()
+        first = self._adopt(plan())
+        self._thread = threading.Thread(target=self._run, args=(first,), name="view_move", daemon=True)
+        self._thread.start()
+
+    @property
+    def end_joints(self) -> np.ndarray:
+        """(6,) rad: where the planned move ends (the plan of the next scoop starts there)."""
+        with self._lock:
+            return self._path[-1].copy()
+
+    def _adopt(self, trajectory: ScoopTrajectory) -> ScoopTrajectory:
+        path = np.asarray(trajectory.joint_positions, dtype=float).reshape(-1, 6)
+        if len(path) == 0:
+            raise StageError(MissionCode.PLANNING_FAILED, f"{self._what}: the planned move has no samples")
+        first = self._ports.view.clear_from(path)
+        with self._lock:
+            self._path, self._first_clear, self._passed = path, first, 0
+        return trajectory
+
+    def _run(self, trajectory: ScoopTrajectory) -> None:
+        try:
+            report = self._ports._run_trajectory(
+                trajectory, ScoopAction.STIFFNESS_HARD, replan=lambda: self._adopt(self._plan())
+            )
+            if not report.ok:
+                self.error = StageError(MissionCode.EXECUTION_FAILED, f"{self._what}: {report.message}")
+        except StageError as err:
+            self.error = err
+        except Exception as err:  # never a silent thread: the mission reports it at finish()
+            self.error = StageError(
+                MissionCode.EXECUTION_FAILED, f"{self._what}: {type(err).__name__}: {err}"
+            )
+        finally:
+            self.ended = time.monotonic()
+            self._done.set()
+
+    def view_is_clear(self) -> bool:
+        """Whether the arm has left the camera's view of the tray for good (see the class)."""
+        q = self._ports.latest_joints()
+        if q is None:
+            return False
+        with self._lock:
+            ahead = self._path[self._passed :]
+            self._passed += int(np.argmin(np.max(np.abs(ahead - q), axis=1)))
+            passed, first = self._passed, self._first_clear
+        return passed >= first and not self._ports.view.hides(q)
+
+    def _wait(self, until: Callable[[], bool]) -> None:
+        while not self._done.wait(VIEW_POLL_S):
+            if self._ports.stop.is_set():
+                raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
+            if until():
+                return
+
+    def wait_clear(self) -> None:
+        """Return once the view is clear or the move ended; StageError if the move failed."""
+        self._wait(self.view_is_clear)
+        if self._done.is_set() and self.error is not None:
+            raise self.error
+
+    def finish(self) -> float:
+        """Wait for the move's end: its duration from the start of its planning, s; StageError if it failed."""
+        self._wait(lambda: False)
+        if self.error is not None:
+            raise self.error
+        return float(self.ended - self.started)
+
+    def join(self) -> None:
+        """Wait for the move's end, whatever its outcome (a mission leaving the attempt early)."""
+        try:
+            self._wait(lambda: False)
+        except StageError:
+            pass

@@ -19,6 +19,8 @@ from scoop_planner.mission import (
     Posterior,
     StageError,
     format_stage_times,
+    overhead,
+    overlap,
     validate_goal,
 )
 from scoop_planner.vol_max import HeightMap
@@ -492,4 +494,84 @@ def test_format_stage_times_counts_the_overhead_outside_arm_motion():
     assert line == (
         "move 6.00 s, observe 0.50 s, execute 8.00 s, measure 0.25 s, total 14.75 s "
         "(overhead outside arm motion 0.75 s)"
+    )
+
+
+class FakeMove:
+    """The move to the observing pose under way (RosPorts.begin_clear_view's ViewMove): it takes
+    ``duration`` s on the fake clock, fails at its end if ``error`` is set."""
+
+    def __init__(self, world, duration=6.0, error=None):
+        self.world, self.duration, self.error = world, duration, error
+        self.end_joints = np.array([0.1, -1.0, 1.2, -1.5, -1.6, 0.0])
+        self.joined = False
+
+    def wait_clear(self):
+        self.world.events.append("view clear")
+
+    def finish(self):
+        self.world.events.append("move ended")
+        if self.error is not None:
+            raise self.error
+        return self.duration
+
+    def join(self):
+        self.joined = True
+
+
+class EarlyCapture(Batched):
+    """Ports that capture while the arm still moves to the observing pose."""
+
+    def __init__(self, move_error=None, **kw):
+        super().__init__(screened_out=0, **kw)
+        self.move_error = move_error
+        self.moves: list[FakeMove] = []
+        self.start_joints = []
+
+    def begin_clear_view(self):
+        self.events.append("move started")
+        self.moves.append(FakeMove(self, error=self.move_error))
+        return self.moves[-1]
+
+    def plan_first(self, actions, surface_z, max_plans, start_joints=None):
+        self.start_joints.append(start_joints)
+        return super().plan_first(actions, surface_z, max_plans)
+
+
+def test_early_capture_observes_scores_and_plans_during_the_move_and_scoops_after_its_end():
+    world = EarlyCapture(good=set(), lure=5)
+    result, _ = run(world, budget=2)
+    assert result.executed == 2
+    first = world.events[: world.events.index("execute")]
+    assert first[:3] == ["move started", "view clear", "observe"]
+    assert first.index("plan_first") < first.index("move ended")  # planned during the move ...
+    assert first[-1] == "move ended"  # ... and the scoop waits for its end
+    # the plan starts where the move ends, not where the arm was when planning
+    assert all(np.array_equal(q, world.moves[0].end_joints) for q in world.start_joints)
+    assert all(m.joined for m in world.moves)
+    for attempt in result.attempts:
+        t = attempt.timings
+        assert t["move"] == 6.0
+        during = sum(t[s] for s in ("observe", "patches", "score", "rank", "plan"))
+        assert t["overlap"] == pytest.approx(during)  # all of it ran inside the 6 s move
+        assert overhead(t) == pytest.approx(t["measure"] + t["record"])
+
+
+def test_a_failed_move_to_the_observing_pose_ends_the_mission_before_any_scoop():
+    error = StageError(MissionCode.EXECUTION_FAILED, "move to the observing pose: the driver aborted")
+    world = EarlyCapture(move_error=error, good=set(), lure=5)
+    result, recorded = run(world, budget=2)
+    assert result.code == MissionCode.EXECUTION_FAILED and "driver aborted" in result.message
+    assert "execute" not in world.events and recorded == [] and world.moves[0].joined
+
+
+def test_the_overlap_is_what_of_observe_to_plan_ran_before_the_move_ended():
+    assert overlap(move=6.0, observe_offset=2.5, during=1.2) == pytest.approx(1.2)
+    assert overlap(move=3.0, observe_offset=2.5, during=1.2) == pytest.approx(0.5)
+    assert overlap(move=2.0, observe_offset=2.5, during=1.2) == 0.0
+    times = {"move": 6.0, "observe": 0.5, "plan": 0.5, "overlap": 1.0, "execute": 8.0, "measure": 0.25}
+    assert overhead(times) == pytest.approx(0.25)
+    assert format_stage_times(times) == (
+        "move 6.00 s, observe 0.50 s, plan 0.50 s, execute 8.00 s, measure 0.25 s, "
+        "1.00 s of observe to plan during the move, total 14.25 s (overhead outside arm motion 0.25 s)"
     )
