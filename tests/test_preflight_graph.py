@@ -75,6 +75,19 @@ def test_the_preflight_fails_on_a_misconfigured_cell_and_passes_once_configured(
     assert "align_depth.enable" in first[f"aligned depth: {e.depth_topic}"].detail
     assert "switch_controllers" in first["cartesian_compliance_controller active"].detail
     assert "scaled_joint_trajectory_controller" in first["joints free for it"].detail
+    assert first["controller takes the wrench"].passed  # the simulator remaps ft_sensor_wrench as told
+    # the mission refuses to start on the failed preflight: checklist, one sentence, exit 1, no goal
+    refused = subprocess.run(
+        [
+            sys.executable, "-m", "scoop_experiments.mission_cli", "--no-graph", "--domain-id", str(ros_domain_id),
+            "--keep-terrain", "--policy", "vol-max", "--budget", "1", "--out", str(tmp_path / "refused"),
+        ],
+        env=dict(os.environ), capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert refused.returncode == 1, refused.stdout[-3000:] + refused.stderr[-3000:]
+    assert "the preflight failed: not starting (--skip-preflight" in refused.stdout
+    assert "[FAIL] aligned depth" in refused.stdout
+    assert not list((tmp_path / "records").rglob("*.mcap")), "a mission started despite the preflight"
 
     set_bool(ros_node, "/scoop_sim", "align_depth.enable", True)
     set_bool(ros_node, "/cartesian_compliance_controller", "solver.publish_state_feedback", True)

@@ -250,6 +250,7 @@ class _Sampler:
                     age_s=now - times[-1] if times else None,
                     qos_problems=problems,
                     subscribers=len(subs),
+                    subscriber_nodes=tuple(sorted({s.node_name for s in subs})),
                 )
         return self.snap
 

@@ -580,6 +580,10 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
             if problems:
                 print(f"[mission] the graph's set-up failed: {'; '.join(problems)} (see {out / 'graph.log'})")
                 return 1
+        if not run_preflight(
+            node, args
+        ):  # before the first capture: a misconfigured camera gets its checklist
+            return 1
         # The mission node calibrates the empty scoop at the measuring pose before the first scoop.
         deadline = time.monotonic() + 60.0
         while True:  # the first frames of a new terrain may take a while on a loaded machine
@@ -607,8 +611,6 @@ def _run(args: argparse.Namespace, out: Path, domain: int, supervisor=None) -> i
                 print(format_attempt(msg) + (f"\n{belief}" if belief else ""), flush=True)
                 print(format_stages(msg), flush=True)
 
-        if not run_preflight(node, args):
-            return 1
         node.create_subscription(ScoopOutcome, "/scoop/outcomes", on_outcome, 100)
         client = ActionClient(node, CollectSample, "/scoop_mission/collect_sample")
         if not client.wait_for_server(timeout_sec=60.0):

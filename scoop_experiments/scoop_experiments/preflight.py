@@ -141,6 +141,7 @@ class TopicStats:
     age_s: float | None = None  # since the last message, at the end of sampling
     qos_problems: list[str] = field(default_factory=list)  # publisher-subscriber pairs that cannot match
     subscribers: int = 0  # other than the preflight's own
+    subscriber_nodes: tuple[str, ...] = ()  # their node names
 
 
 @dataclass(frozen=True)
@@ -345,6 +346,19 @@ def _controller_checks(expect: CellExpectation, snap: CellSnapshot) -> list[Chec
             subs > 0,
             f"{subs} subscriber(s) on {expect.target_topic}"
             + ("" if subs else ": the controller is not running"),
+        )
+    )
+    # FZI's force term reads the sensor's wrench from ~/ft_sensor_wrench: without it the arm
+    # follows its targets stiffly, whatever the stiffness presets say
+    takes = expect.controller in snap.topics.get(expect.wrench_topic, TopicStats()).subscriber_nodes
+    out.append(
+        Check(
+            "controller takes the wrench",
+            takes,
+            f"{expect.controller} subscribes {expect.wrench_topic}"
+            if takes
+            else f"{expect.controller} does not subscribe {expect.wrench_topic}: it is not compliant "
+            f"(spawn it with -r /{expect.controller}/ft_sensor_wrench:={expect.wrench_topic}, README step 3)",
         )
     )
     return out

@@ -51,6 +51,7 @@ def good_snapshot() -> CellSnapshot:
             frame_ids=frames,
             age_s=0.01,
             subscribers=1,
+            subscriber_nodes=("cartesian_compliance_controller",) if "Wrench" in req.type else (),
         )
     topics[EXPECT.target_topic] = TopicStats(types=["geometry_msgs/msg/PoseStamped"], subscribers=1)
     return CellSnapshot(
@@ -116,6 +117,12 @@ def test_an_inactive_controller_without_state_feedback_fails_with_how_to_switch_
     )
     assert "scaled_joint_trajectory_controller" in bad["joints free for it"]
     assert "publish_state_feedback" in bad[f"controller state: {EXPECT.current_pose_topic}"]
+    snap = good_snapshot()
+    snap.topics[EXPECT.wrench_topic].subscriber_nodes = ("scoop_arm_driver",)  # ft_sensor_wrench not remapped
+    assert (
+        "-r /cartesian_compliance_controller/ft_sensor_wrench:="
+        in failing(snap)["controller takes the wrench"]
+    )
     snap.controllers = None
     snap.controller_error = "no such service within 3 s"
     assert failing(snap)["controller manager"].endswith("no such service within 3 s")

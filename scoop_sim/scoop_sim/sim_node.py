@@ -31,7 +31,12 @@ trajectory controller holding the joints). It publishes ~/current_pose only whil
 ``solver.publish_state_feedback`` is true (FZI publishes state in its update loop; FZI's default
 is false, this node's true, as scoop_bringup's shipped controller YAML sets it), and owns the
 run-time parameters stiffness.trans_x|y|z (N/m) and stiffness.rot_x|y|z (Nm/rad). (The FZI
-controller publishes no wrench; the sensor's is the broadcaster's.)
+controller publishes no wrench; the sensor's is the broadcaster's.) Like FZI's it subscribes the
+sensor's wrench as ~/ft_sensor_wrench, remapped here (``FT_REMAP``) to the broadcaster's topic as
+the real cell's spawner is told to: FZI's force term needs it, and without it the real arm follows
+its targets stiffly. The simulated arm's compliance is physical (impedance in the physics loop)
+and needs no wrench, so here a missing stream changes no motion: the controller warns when it is
+switched on without one and its /diagnostics status names the stream's age.
 
 Physics runs at the scene's fixed step, `real_time_factor` times wall time, or slower where the
 machine cannot keep up (then /clock falls behind wall time). Bad input (NaN,
@@ -133,9 +138,16 @@ PARAMETERS = (
 )
 
 
+# FZI's controller subscribes ~/ft_sensor_wrench; the real cell remaps it to the UR broadcaster's
+WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
+FT_REMAP = f"/cartesian_compliance_controller/ft_sensor_wrench:={WRENCH_TOPIC}"
+WRENCH_MAX_AGE_S = 0.5  # s, a wrench stream older than this counts as missing (the driver's state_timeout)
+
+
 def controller_arguments(argv: list[str]) -> list[str]:
-    """The process's ROS parameter arguments (files, -p) without node-name/namespace remaps."""
-    out = ["--ros-args"]
+    """The process's ROS parameter arguments (files, -p) without node-name/namespace remaps, and
+    the compliance controller's own remap of its wrench input (FT_REMAP)."""
+    out = ["--ros-args", "-r", FT_REMAP]
     ros = False
     i = 0
     while i < len(argv):
@@ -176,6 +188,9 @@ class ComplianceControllerNode(Node):
         )
         self._on_stiffness({})
         self.create_subscription(PoseStamped, "~/target_frame", self._on_target, 10)
+        self.wrench_topic = self.resolve_topic_name("~/ft_sensor_wrench")
+        self._wrench_watch = health.topic(self.wrench_topic, max_age=WRENCH_MAX_AGE_S)
+        self.create_subscription(WrenchStamped, "~/ft_sensor_wrench", self._on_wrench, 10)
         self.pose_pub = self.create_publisher(PoseStamped, "~/current_pose", 10)
         self.T_base_tray = np.linalg.inv(sim.T_tray_base)
         self.shoulder_tray = shoulder_in_tray(sim.T_tray_base)
@@ -186,11 +201,24 @@ class ComplianceControllerNode(Node):
         self.time_scale = 1.0  # simulated s per ROS-clock s (the node's real-time factor)
         self.active = False  # loaded inactive, as the real cell's spawner (--inactive) leaves it
 
+    def _on_wrench(self, _msg: WrenchStamped) -> None:
+        self._wrench_watch.tick()
+
+    def wrench_is_fresh(self) -> bool:
+        """Whether a wrench arrived on ~/ft_sensor_wrench within WRENCH_MAX_AGE_S."""
+        return self._wrench_watch.age() <= WRENCH_MAX_AGE_S
+
     def activate(self) -> None:
         """Switched on: start from the tool's current pose (no jump), as FZI resets its target."""
         self._hold()
         self.active = True
         self.get_logger().info("activated: following target_frame from the current pose")
+        if not self.wrench_is_fresh():
+            self.get_logger().warning(
+                f"activated without a wrench on {self.wrench_topic}: FZI's controller would follow its "
+                "targets stiffly (is force_torque_sensor_broadcaster active, and ~/ft_sensor_wrench "
+                f"remapped to {WRENCH_TOPIC}?)"
+            )
 
     def deactivate(self) -> None:
         """Switched off: ignore targets from now on; the arm holds where it is."""
