@@ -3,12 +3,16 @@
 Type-valid nonsense (``scoop_bringup.hostile``: NaN, +-inf, huge and limit values, empty,
 huge or path-like strings, empty and oversized arrays, nested messages alike) to every
 service and action of the graph, to the topics its nodes subscribe to, and to the numeric
-parameters of every node. Asserted: no node dies, every request is answered, none holding a
-nonsense value is answered with success, and the graph then completes a mission.
+parameters of every node. The services are the ones the running graph advertises (the
+project's own, the controller manager's, the F/T zeroing, the driver's lifecycle services),
+less the parameter and type-description services every rclpy node serves, whose hostile
+values are the parameter part. Asserted: no node dies, every request is answered, none
+holding a nonsense value is answered with success, and the graph then completes a mission.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import random
 import time
@@ -23,6 +27,7 @@ from scoop_bringup.hostile import hostile_message, is_nonsense
 from scoop_bringup.testing import (
     call,
     get_result,
+    lifecycle_state,
     reset_test_terrain,
     send_goal,
     sim_mission_nodes,
@@ -65,7 +70,20 @@ TOPICS = [  # what the graph's nodes subscribe to
     (Image, "/camera/camera/aligned_depth_to_color/image_raw"),
     (CameraInfo, "/camera/camera/color/camera_info"),
 ]
-PER_SERVICE = 100
+PER_SERVICE = 100  # requests to each service of SERVICES
+PER_OTHER_SERVICE = 30  # to each other service the graph advertises
+# every rclpy node's own services: their hostile values are _hostile_parameters'
+GENERIC_SERVICE_TYPES = frozenset(
+    {
+        "rcl_interfaces/srv/DescribeParameters",
+        "rcl_interfaces/srv/GetParameterTypes",
+        "rcl_interfaces/srv/GetParameters",
+        "rcl_interfaces/srv/ListParameters",
+        "rcl_interfaces/srv/SetParameters",
+        "rcl_interfaces/srv/SetParametersAtomically",
+        "type_description_interfaces/srv/GetTypeDescription",
+    }
+)
 PER_ACTION = 30
 PER_TOPIC = 50
 HOSTILE_PARAMETER_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308]
@@ -84,14 +102,49 @@ class Tally:
             self.accepted.append(f"{what}: {detail}"[:300])
 
 
-def _hostile_services(ros_node, tally: Tally, rng: random.Random) -> None:
+def succeeded(res) -> tuple[bool, str]:
+    """Whether a response says success (``error_code`` 0, or ``ok`` / ``success`` true), and its
+    sentence; a query's answer (no such field: list_controllers, get_state) is no success."""
+    detail = str(getattr(res, "error_msg", getattr(res, "message", "")))
+    if hasattr(res, "error_code"):
+        return res.error_code == 0, detail
+    for flag in ("ok", "success"):
+        if hasattr(res, flag):
+            return bool(getattr(res, flag)), detail
+    return False, detail
+
+
+def graph_services(ros_node) -> list[tuple[type, str]]:
+    """Every service the running graph advertises, less SERVICES, GENERIC_SERVICE_TYPES and
+    the actions' services."""
+    own = {name for _, name in SERVICES}
+    found = []
+    for name, types in sorted(ros_node.get_service_names_and_types()):
+        if name in own or name.startswith(f"/{ros_node.get_name()}/") or types[0] in GENERIC_SERVICE_TYPES:
+            continue
+        if "/_action/" in name:  # an action's own services: _hostile_goals sends its goals
+            continue
+        package, _, srv = types[0].split("/")
+        found.append((getattr(importlib.import_module(f"{package}.srv"), srv), name))
+    return found
+
+
+def _hostile_services(ros_node, tally: Tally, rng: random.Random) -> list[str]:
+    """Hostile requests to every service; returns the names of the services discovered."""
     for srv_type, name in SERVICES:
+        wait_for_service(ros_node, srv_type, name, timeout=120)
+    time.sleep(2.0)  # the other nodes' services are discovered alike
+    services = [(t, n, PER_SERVICE) for t, n in SERVICES]
+    services += [(t, n, PER_OTHER_SERVICE) for t, n in graph_services(ros_node)]
+    for srv_type, name, count in services:
         client = wait_for_service(ros_node, srv_type, name, timeout=120)
-        for _ in range(PER_SERVICE):
+        for _ in range(count):
             req = hostile_message(srv_type.Request(), rng)
             tally.sent += 1
             res = call(client, req, timeout=60)  # an unanswered request raises TimeoutError
-            tally.answer(name, is_nonsense(req), res.error_code == 0, res.error_msg)
+            ok, detail = succeeded(res)
+            tally.answer(name, is_nonsense(req), ok, detail)
+    return [n for _, n, _ in services]
 
 
 def _hostile_goals(ros_node, tally: Tally, rng: random.Random) -> None:
@@ -159,14 +212,24 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
     rng = random.Random(12)
     tally = Tally()
     t0 = time.monotonic()
-    _hostile_services(ros_node, tally, rng)
+    services = _hostile_services(ros_node, tally, rng)
+    for expected in (  # the interfaces the upstream stacks serve, and the planner's own
+        "/scoop_trajectory/plan_first",
+        "/scoop_trajectory/plan_to_measure",
+        "/scoop_trajectory/plan_to_observe",
+        "/controller_manager/switch_controller",
+        "/controller_manager/list_controllers",
+        "/io_and_status_controller/zero_ftsensor",
+        "/scoop_arm_driver/change_state",
+    ):
+        assert expected in services, services
     _hostile_goals(ros_node, tally, rng)
     _hostile_topics(ros_node, tally, rng)
     _hostile_parameters(ros_node, g, tally)
     g.wait_one_shots()
     dead = [name for name in g.long_running if not g.alive(name)]
     print(
-        f"\n[hostile] {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
+        f"\n[hostile] {len(services)} services, {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
         f"{tally.answered} answered ({tally.nonsense} with nonsense), {len(tally.accepted)} nonsense accepted, "
         f"{len(dead)} dead nodes {dead}, {len(tally.lost)} unanswered at the first sending {tally.lost}"
     )
@@ -187,3 +250,4 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
     res = get_result(handle, timeout=600).result
     assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED and res.attempts == 1, res.error_msg
     assert all(g.alive(name) for name in g.long_running)
+    assert lifecycle_state(ros_node) == "active"  # no hostile change_state moved the driver

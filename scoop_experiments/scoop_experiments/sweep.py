@@ -4,8 +4,11 @@ Replaces ``scoop_model/results/run_all.sh``. Every (method, seed, grid point) is
 ``scoop_experiments.ray_exec`` that runs ``scoop_train`` on the offline database; its model is
 ``MODELS/STEM.{safetensors,json}`` with STEM = ``METHOD_sSEED`` (plus ``_NAME-VALUE`` per grid
 entry), the weights moved into place first and the header last (renamed whole), so a model
-whose header is there is finished and skipped on a rerun. Then ``scoop_evaluate`` runs once over
-all the models on the test database and writes the tables to ``--out``, as the script did.
+whose header is there is finished and skipped on a rerun. Then each model is evaluated on the
+test database as a task of its own (``scoop_model.evaluate.evaluate_model``: its row of Tables
+I-II, written to ``OUT/per_model/STEM.json`` with the model's sha256, the test database, draws,
+seed and threads, so that a rerun evaluates only what changed), and the tables are written to
+``--out`` from the rows, as ``scoop_evaluate`` writes them over the same models.
 
 Tasks run in this process with ``--workers 1``, on an embedded Ray with ``--workers N`` (each
 task takes ``--threads`` of its CPUs), or on a cluster with ``--address`` (every node sees
@@ -21,13 +24,14 @@ workers. Flags after ``--`` go to every ``scoop_train``.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import json
 import os
 import shutil
 import sys
 import uuid
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from scoop_experiments.ray_exec import ExecError, RunnerSpec, Task, add_arguments, cluster_of, run_tasks
@@ -71,6 +75,87 @@ class TrainRunner:
         finally:
             shutil.rmtree(work, ignore_errors=True)
         return job.stem
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """One model's evaluation: its row of Tables I-II on the test database ``test``."""
+
+    stem: str
+    model: str  # the model's header (.json)
+    test: str
+    draws: int
+    seed: int
+    threads: int
+
+    def fingerprint(self) -> dict:
+        """What the row depends on: the model's bytes and the evaluation's inputs."""
+        digest = hashlib.sha256()
+        for part in (Path(self.model), Path(self.model).with_suffix(".safetensors")):
+            digest.update(part.read_bytes())
+        return {"model_sha256": digest.hexdigest(), **{k: v for k, v in asdict(self).items() if k != "model"}}
+
+
+class EvalRunner:
+    """Evaluates models in the worker's process; the test database is loaded once per patch spec."""
+
+    def __init__(self) -> None:
+        self._tasks: dict[tuple[str, str], list] = {}
+
+    def run(self, job: EvalJob, tmp: Path) -> str:
+        import torch
+
+        from scoop_model.dataset import load_tasks, spec_from_json
+        from scoop_model.model_files import load_one_model
+
+        torch.set_num_threads(job.threads)
+        model = load_one_model(job.model)
+        spec = json.dumps(model.header["patch"]["spec"], sort_keys=True)
+        if (job.test, spec) not in self._tasks:
+            self._tasks[(job.test, spec)] = load_tasks(
+                job.test, spec_from_json(json.loads(spec)), progress=False
+            )
+        tasks = self._tasks[(job.test, spec)]
+        row = evaluate.evaluate_model(model, tasks, job.draws, job.seed)
+        excluded = [t.name for t in tasks if evaluate.deployment_excluded(t)]
+        out = {"fingerprint": job.fingerprint(), "excluded": excluded, "row": row}
+        tmp.write_text(json.dumps(out, indent=1, allow_nan=True) + "\n")
+        return job.stem
+
+
+def _row_done(task: Task) -> bool:
+    """A row is finished when it was computed from this model and these evaluation inputs."""
+    try:
+        return json.loads(task.output.read_text())["fingerprint"] == task.payload.fingerprint()
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def row_from_json(row: dict) -> dict:
+    """A model's row as evaluate_model returns it (JSON turned the SHOTS keys into strings)."""
+    terrains = [
+        {k: ({int(n): v for n, v in t[k].items()} if isinstance(t[k], dict) else t[k]) for k in t}
+        for t in row["terrains"]
+    ]
+    return {**row, "terrains": terrains}
+
+
+def eval_tasks(args: argparse.Namespace, trained: list[Task]) -> list[Task]:
+    """One evaluation task per trained model, writing ``OUT/per_model/STEM.json``."""
+    rows = Path(args.out) / "per_model"
+    return [
+        Task(
+            t.key,
+            EvalJob(t.key, str(t.output), args.test, args.draws, 0, args.threads),
+            rows / f"{t.key}.json",
+        )
+        for t in trained
+    ]
+
+
+def patch_specs(trained: list[Task]) -> set[str]:
+    """The distinct patch specs of the trained models' headers."""
+    return {json.dumps(json.loads(t.output.read_text())["patch"]["spec"], sort_keys=True) for t in trained}
 
 
 def grid_points(entries: list[str]) -> list[tuple[tuple[str, str], ...]]:
@@ -123,7 +208,12 @@ def main(argv: list[str] | None = None) -> int:
         help="a scoop_train flag and its values; several --grid make every combination",
     )
     ap.add_argument("--threads", type=int_in(1, 256), default=1, help="torch threads (and CPUs) a task")
-    ap.add_argument("--draws", default="", help="scoop_evaluate --draws (default: its own)")
+    ap.add_argument(
+        "--draws",
+        type=int_in(1, 10_000),
+        default=evaluate.DRAWS,
+        help=f"random query/support draws per test terrain (default {evaluate.DRAWS}, as scoop_evaluate)",
+    )
     add_arguments(ap, "the trainings")
     args = ap.parse_args(own)
     try:
@@ -151,9 +241,33 @@ def main(argv: list[str] | None = None) -> int:
     if not report.ok:
         print("scoop_sweep: not evaluating: some trainings failed", file=sys.stderr)
         return 1
-    ev = ["--data", args.test, "--models", *(str(t.output) for t in tasks), "--out", args.out]
-    ev += ["--threads", str(args.threads), "--no-progress"] + (["--draws", args.draws] if args.draws else [])
-    return evaluate.main(ev)
+    if len(patch_specs(tasks)) != 1:
+        print("scoop_sweep: the models use different patch specs: evaluate them separately", file=sys.stderr)
+        return 1
+    evals = eval_tasks(args, tasks)
+    Path(args.out, "per_model").mkdir(parents=True, exist_ok=True)
+    try:
+        report = run_tasks(
+            evals,
+            RunnerSpec(EvalRunner),
+            cluster,
+            done=_row_done,
+            unit="model",
+            desc="evaluation",
+            cpus_per_task=args.threads,
+        )
+    except ExecError as exc:
+        print(f"scoop_sweep: {exc}", file=sys.stderr)
+        return 1
+    print(report.summary())
+    if not report.ok:
+        print("scoop_sweep: no tables: some evaluations failed", file=sys.stderr)
+        return 1
+    rows = [json.loads(t.output.read_text()) for t in evals]
+    result = evaluate.tables([row_from_json(r["row"]) for r in rows], rows[0]["excluded"])
+    command = "scoop_sweep " + " ".join(argv)
+    print(evaluate.write_outputs(result, Path(args.out), command))
+    return 0
 
 
 if __name__ == "__main__":

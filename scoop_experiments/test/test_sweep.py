@@ -10,7 +10,7 @@ import torch
 from safetensors import safe_open
 
 from scoop_experiments import sweep
-from scoop_model import synthetic, train
+from scoop_model import evaluate, synthetic, train
 from scoop_model.dataset import file_metadata, spec_to_json, write_table
 from scoop_model.terrain_plans import TerrainPlan, offline_plans
 
@@ -48,6 +48,19 @@ def test_sweep_trains_like_scoop_train_evaluates_and_reruns_nothing(databases, t
     assert not list(models.glob(".*"))  # no training folder left
     assert (out / "table2.csv").is_file() and (out / "table1.csv").is_file()
 
+    # Evaluated model by model, the tables are scoop_evaluate's over the same models, bit for bit.
+    alone_out = tmp_path / "evaluated_alone"
+    order = [f"mean_s{s}_lr-mean-{lr}" for s in (0, 1) for lr in ("5e-3", "1e-2")]  # the sweep's task order
+    ev = ["--data", str(databases / "test.parquet"), "--models", *(str(models / f"{s}.json") for s in order)]
+    assert (
+        evaluate.main([*ev, "--out", str(alone_out), "--threads", "1", "--draws", "2", "--no-progress"]) == 0
+    )
+    ours_json, alone_json = (json.loads((d / "results.json").read_text()) for d in (out, alone_out))
+    assert ours_json.pop("command").startswith("scoop_sweep ") and alone_json.pop("command")
+    assert ours_json == alone_json
+    assert (out / "table1.csv").read_bytes() == (alone_out / "table1.csv").read_bytes()
+    assert sorted(p.stem for p in (out / "per_model").glob("*.json")) == stems
+
     # The sweep's model is scoop_train's with the same flags, bit for bit, and names its command.
     alone = tmp_path / "alone" / "mean_s1_lr-mean-5e-3"
     flags = ["--method", "mean", "--data", str(databases / "offline"), "--seed", "1", "--threads", "1"]
@@ -60,10 +73,11 @@ def test_sweep_trains_like_scoop_train_evaluates_and_reruns_nothing(databases, t
     header = json.loads(ours.with_suffix(".json").read_text())
     assert header["name"] == ours.name and f"--out {ours}" in header["training"]["command"]
 
-    # A rerun trains nothing: every model file untouched.
-    stamps = {p: p.stat().st_mtime_ns for p in models.iterdir()}
+    # A rerun trains and evaluates nothing: every model and row file untouched.
+    files = [*models.iterdir(), *(out / "per_model").iterdir()]
+    stamps = {p: p.stat().st_mtime_ns for p in files}
     assert sweep.main(argv) == 0
-    assert {p: p.stat().st_mtime_ns for p in models.iterdir()} == stamps
+    assert {p: p.stat().st_mtime_ns for p in files} == stamps
 
 
 def test_a_failed_training_is_listed_and_nothing_is_evaluated(databases, tmp_path, capsys) -> None:

@@ -151,24 +151,43 @@ def deployment_attempts(model: Predictor, task: Task, gamma: float = GAMMA) -> i
     return sum(1 for _ in deployment_steps(model, task, gamma))
 
 
+DRAWS = 10  # random query/support draws per terrain (--draws)
+
+
+def evaluate_model(
+    m: LoadedModel, tasks: list[Task], draws: int = DRAWS, seed: int = 0, progress: bool = False
+) -> dict:
+    """One model's row: per test terrain its MAE, top-5 MAE, z^2 and coverage at SHOTS and its
+    Table II attempts (None where left out). Depends only on the model, tasks, draws and seed,
+    never on the other models (scoop_sweep evaluates each model as a task of its own)."""
+    row: dict = {"name": m.name, "method": m.method, "terrains": []}
+    for t in tqdm(tasks, desc=m.name, disable=not progress, leave=False):
+        errs = prediction_errors(m, t, draws, seed)
+        mae = {k: float(errs[k][:, 0].mean()) for k in SHOTS}
+        top = {k: float(errs[k][:, 1].mean()) for k in SHOTS}
+        z2 = {k: float(errs[k][:, 2].mean()) for k in SHOTS}
+        cover = {k: float(errs[k][:, 3].mean()) for k in SHOTS}
+        attempts = None if deployment_excluded(t) else deployment_attempts(m, t)
+        row["terrains"].append(
+            {"terrain": t.name, "mae": mae, "top": top, "z2": z2, "cover": cover, "attempts": attempts}
+        )
+    return row
+
+
 def evaluate(
-    models: list[LoadedModel], tasks: list[Task], draws: int = 10, seed: int = 0, progress: bool = True
+    models: list[LoadedModel], tasks: list[Task], draws: int = DRAWS, seed: int = 0, progress: bool = True
 ) -> dict:
     """Every number of Tables I and II and the per-terrain reductions."""
-    per_model = []
-    for m in tqdm(models, desc="models", disable=not progress):
-        row = {"name": m.name, "method": m.method, "terrains": []}
-        for t in tqdm(tasks, desc=m.name, disable=not progress, leave=False):
-            errs = prediction_errors(m, t, draws, seed)
-            mae = {k: float(errs[k][:, 0].mean()) for k in SHOTS}
-            top = {k: float(errs[k][:, 1].mean()) for k in SHOTS}
-            z2 = {k: float(errs[k][:, 2].mean()) for k in SHOTS}
-            cover = {k: float(errs[k][:, 3].mean()) for k in SHOTS}
-            attempts = None if deployment_excluded(t) else deployment_attempts(m, t)
-            row["terrains"].append(
-                {"terrain": t.name, "mae": mae, "top": top, "z2": z2, "cover": cover, "attempts": attempts}
-            )
-        per_model.append(row)
+    per_model = [
+        evaluate_model(m, tasks, draws, seed, progress)
+        for m in tqdm(models, desc="models", disable=not progress)
+    ]
+    return tables(per_model, [t.name for t in tasks if deployment_excluded(t)])
+
+
+def tables(per_model: list[dict], excluded: list[str]) -> dict:
+    """Tables I-II, calibration and reductions from the models' rows (``evaluate_model``), in
+    their order; ``excluded``: the terrains left out of Table II."""
     by_method: dict[str, list] = defaultdict(list)
     for r in per_model:
         by_method[r["method"]].append(r)
@@ -203,7 +222,6 @@ def evaluate(
         reductions[LABELS.get(method, method)] = [
             100.0 * (t["mae"][0] - t["mae"][10]) / max(t["mae"][0], 1e-12) for t in ter
         ]
-    excluded = [t.name for t in tasks if deployment_excluded(t)]
     return {
         "per_model": per_model,
         "table1": table1,
@@ -314,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         help="directory for tables.md, table1/table2/calibration/per_terrain CSVs, results.json, mae_reduction.png",
     )
     ap.add_argument(
-        "--draws", type=int_in(1, 10_000), default=10, help="random query/support draws per terrain"
+        "--draws", type=int_in(1, 10_000), default=DRAWS, help="random query/support draws per terrain"
     )
     ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0)
     ap.add_argument("--threads", type=int_in(1, 256), default=2, help="torch CPU threads")
