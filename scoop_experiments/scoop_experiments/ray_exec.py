@@ -20,8 +20,11 @@ Where it runs (``Cluster``):
   output folder at the same path (a shared file system).
 
 Faults: actors restart when their process or node dies (``max_restarts=-1``) and Ray re-runs
-the task they were running (``max_task_retries``); a task that still dies is submitted again
-up to ``RESUBMITS`` times. An exception raised by a task is not retried (the simulator is
+the task they were running (``max_task_retries``); a task that still dies (its actor
+unreachable while Ray restarts it on another node: ``ActorUnavailableError``) is submitted
+again up to ``RESUBMITS`` times, after a wait that doubles from 1 s to 16 s (about two
+minutes in all), while the other actors go on. A lost node's actors need free CPUs elsewhere
+(or a node that replaces it) to restart. An exception raised by a task is not retried (the simulator is
 deterministic: it would fail again); it is recorded with the task key, the other tasks go on,
 and ``Report.failed`` lists it (commands then exit 1).
 
@@ -50,7 +53,8 @@ from tqdm import tqdm
 
 DEFAULT_WORKERS = max(1, (os.cpu_count() or 2) - 1)
 TASK_RETRIES = 2  # Ray's re-runs of an actor task whose process died
-RESUBMITS = 2  # then this layer's own submissions of it again
+RESUBMITS = 6  # then this layer's own submissions of it again, RESUBMIT_BACKOFF_S apart
+RESUBMIT_BACKOFF_S = (1.0, 16.0)  # s, first and longest wait: a lost node's actor restarts elsewhere
 # The workspace environment (tools/env.sh) a joined cluster's workers get from the driver, so
 # nodes whose `ray start` did not source it still import the workspace (same paths assumed).
 FORWARDED_ENV = (
@@ -338,9 +342,15 @@ def _run_on_ray(
         actors: list[Any] = []  # made on demand, up to one per CPU
         idle: deque[Any] = deque()
         inflight: dict[Any, tuple[Any, Task, int]] = {}
+        later: list[tuple[float, Any, Task, int]] = []  # (when, actor, task, attempt): resubmissions
         submitted: dict[str, float] = {}
         fresh: set[Any] = set()  # actors that have not returned a task yet
-        while queue or inflight:
+        while queue or inflight or later:
+            now = time.monotonic()
+            for item in [i for i in later if i[0] <= now]:
+                later.remove(item)
+                _, actor, task, attempt = item
+                inflight[actor.run.remote(task, done)] = (actor, task, attempt)
             while queue and (idle or len(actors) < cpus):
                 if not idle:
                     actors.append(worker.remote(spec))
@@ -349,16 +359,22 @@ def _run_on_ray(
                 actor, task = idle.popleft(), queue.popleft()
                 submitted[task.key] = time.perf_counter()
                 inflight[actor.run.remote(task, done)] = (actor, task, 0)
-            ready, _ = ray.wait(list(inflight), num_returns=1)
+            if not inflight:  # only resubmissions wait
+                time.sleep(max(0.0, min(i[0] for i in later) - time.monotonic()))
+                continue
+            wait_s = None if not later else max(0.0, min(i[0] for i in later) - time.monotonic())
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=wait_s)
             for ref in ready:
                 actor, task, attempt = inflight.pop(ref)
                 try:
                     outcome = ray.get(ref)
                 except RayTaskError as exc:  # the task raised: deterministic, not retried
                     fail(task, exc.cause if exc.cause is not None else exc)
-                except RayActorError as exc:  # its process died past Ray's own retries
+                except RayActorError as exc:  # its process or node died past Ray's own retries
                     if attempt < RESUBMITS:
-                        inflight[actor.run.remote(task, done)] = (actor, task, attempt + 1)
+                        first, longest = RESUBMIT_BACKOFF_S
+                        wait = min(longest, first * 2**attempt)
+                        later.append((time.monotonic() + wait, actor, task, attempt + 1))
                         continue
                     fail(task, exc)
                 else:

@@ -154,14 +154,18 @@ class KilledOnce(CollectRunner):
 
 
 def two_nodes(root: str) -> None:
-    """A local 2-node cluster of 1 CPU each, joined with --address."""
+    """A local 2-node cluster of 1 CPU each, joined with --address; then a collection during which
+    the second node is killed (its raylet and workers, no grace) and a new node joins, as a
+    cluster's autoscaler replaces a lost machine."""
+    import time
+
     import ray
     from ray.cluster_utils import Cluster
 
     from scoop_experiments import closed_loop, collect
 
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
-    cluster.add_node(num_cpus=1)
+    second = cluster.add_node(num_cpus=1)
     cluster.wait_for_nodes()
     try:
         ray.init(address=cluster.address)
@@ -172,6 +176,25 @@ def two_nodes(root: str) -> None:
         ray.shutdown()
         assert collect.main([*COLLECT, "--out", f"{root}/db", "--address", cluster.address]) == 0
         assert closed_loop.main([*CLOSED_LOOP, "--out", f"{root}/cl/cl", "--address", cluster.address]) == 0
+
+        # scoop_collect in a process of its own joins the cluster; this (main) thread kills the
+        # second node once the first of the 3 terrains is written (both nodes run an actor, so
+        # the second's is then on its first or on the last terrain) and adds a new one.
+        out = Path(root) / "node_lost"
+        cmd = [sys.executable, "-m", "scoop_experiments.collect", *COLLECT, "--out", str(out)]
+        job = subprocess.Popen([*cmd, "--address", cluster.address], stdout=subprocess.PIPE, text=True)
+        started, lost = time.monotonic(), None
+        while job.poll() is None and time.monotonic() < started + 180:
+            if lost is None and list(out.glob("terrain_*.parquet")):
+                cluster.remove_node(second, allow_graceful=False)
+                lost = time.monotonic() - started
+                cluster.add_node(num_cpus=1)
+            time.sleep(0.05)
+        stdout = job.communicate(timeout=120)[0]
+        assert job.returncode == 0, stdout
+        assert lost is not None, "no terrain was written before the collection ended"
+        assert "3 run, 0 already done, 0 failed" in stdout, stdout
+        print(f"node lost at {lost:.1f} s of the collection")
     finally:
         cluster.shutdown()
 
@@ -191,10 +214,11 @@ def test_embedded_ray_gives_the_same_files_and_survives_a_killed_worker(referenc
     assert {t["policy"] for t in _trials(reference["cl"])} == {"codega-ucb", "random"}
 
 
-def test_a_two_node_cluster_gives_the_same_files(reference, tmp_path) -> None:
-    _in_loopback_namespace("two_nodes", str(tmp_path))
+def test_a_two_node_cluster_gives_the_same_files_and_survives_a_lost_node(reference, tmp_path) -> None:
+    _in_loopback_namespace("two_nodes", str(tmp_path), timeout=420)
     assert _rows(tmp_path / "db") == _rows(reference["db"])
     assert _trials(tmp_path / "cl" / "cl") == _trials(reference["cl"])
+    assert _rows(tmp_path / "node_lost") == _rows(reference["db"])
 
 
 def test_a_finished_collection_reruns_nothing_and_an_interrupted_one_resumes(reference, tmp_path) -> None:
