@@ -6,6 +6,12 @@ Converts tray starts (x, y, yaw) of an observation (by id from the cache of
 at each start. Patch size parameters ``patch.*`` are in source-image pixels of the reference
 camera (fx 460 px at 0.9 m), scaled to each observation's camera (``patch.scale_to_camera``,
 ``PatchSpec.for_camera``) so a patch covers the same tray area at any resolution or lens.
+
+Load: one request is extracted at a time; up to ``max_pending`` more wait (each may hold an
+inline observation, ~1.5 MB, and its patches, ~10 MB packed), and one beyond that is answered
+BUSY at once, never dropped: the service's request history (``REQUEST_QUEUE_DEPTH``) is deeper
+than the executor's threads and ``max_pending`` allow to wait. The mission asks again after a
+BUSY with backoff, as for the scorer.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import threading
 
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scoop_msgs.srv import ExtractPatches
 from scoop_node import Param, Parameters, run
@@ -36,6 +43,10 @@ from scoop_perception.tray_geometry import GridSpec
 
 Response = ExtractPatches.Response
 _PATCH = PatchSpec()
+THREADS = 4  # executor threads: one extracts, the others hold waiting requests
+REQUEST_QUEUE_DEPTH = 100  # middleware history of ~/extract_patches: requests beyond the threads wait there
+
+
 PARAMETERS = (
     *CELL_PARAMETERS,
     *CACHE_PARAMETERS,
@@ -84,6 +95,13 @@ PARAMETERS = (
         range=(0.001, 0.1),
     ),
     Param("max_patches", "int", 20000, "largest number of patches per request", range=(1, 100000)),
+    Param(
+        "max_pending",
+        "int",
+        2,
+        "requests that may wait while one is extracted; more are answered BUSY",
+        range=(0, THREADS - 1),
+    ),
     *DIAGNOSTIC_PARAMETERS,
 )
 
@@ -96,15 +114,23 @@ class PatchNode(Node):
         self.params = Parameters(self, PARAMETERS)
         self.diagnostics = Diagnostics(self)
         self.cache = ObservationCache(self, self.diagnostics.health)
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # one extraction at a time
+        self._admit = threading.Lock()
+        self._inside = 0  # requests extracting or waiting for the extraction lock
         self._extractor: PatchExtractor | None = None
         self._extractor_key: tuple | None = None
         self.create_service(
             ExtractPatches,
             "~/extract_patches",
             self.diagnostics.timed("~/extract_patches", self._on_request),
+            qos_profile=QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=REQUEST_QUEUE_DEPTH,
+                reliability=ReliabilityPolicy.RELIABLE,
+            ),
             callback_group=ReentrantCallbackGroup(),
         )
+        self.diagnostics.health.add_values(lambda: [("requests inside", self._inside)])
         self.get_logger().info("serving ~/extract_patches")
 
     def extractor(self) -> PatchExtractor:
@@ -137,6 +163,22 @@ class PatchNode(Node):
         return self._extractor
 
     def _on_request(self, request: ExtractPatches.Request, response: Response) -> Response:
+        max_pending = int(self.get_parameter("max_pending").value)
+        with self._admit:
+            if self._inside > max_pending:  # one extracting and max_pending waiting
+                return _fail(
+                    response,
+                    Response.BUSY,
+                    f"{self._inside} requests are extracting or waiting (max_pending {max_pending}); retry later",
+                )
+            self._inside += 1
+        try:
+            return self._serve(request, response)
+        finally:
+            with self._admit:
+                self._inside -= 1
+
+    def _serve(self, request: ExtractPatches.Request, response: Response) -> Response:
         try:
             x, y, yaw = check_starts(
                 request.x, request.y, request.yaw, self.get_parameter("max_patches").value
@@ -194,7 +236,7 @@ def _fail(response: Response, code: int, message: str) -> Response:
 
 
 def main(args: list[str] | None = None) -> None:
-    run(PatchNode, args=args, executor="multi", threads=4)
+    run(PatchNode, args=args, executor="multi", threads=THREADS)
 
 
 if __name__ == "__main__":

@@ -9,11 +9,13 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import TransformStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from scoop_bringup.testing import call, wait_for_service
+from scoop_bringup.testing import call, wait_for_service, wait_future
 from scoop_msgs.msg import RGBDObservation
 from scoop_msgs.srv import CalibrateEmpty, CaptureObservation, ExtractPatches, MeasureVolume
 from scoop_perception import cell
@@ -133,6 +135,23 @@ def test_perception_graph_answers_end_to_end(graph, ros_node) -> None:
     assert (reply.count, reply.channels, reply.height, reply.width) == (1440, 4, 32, 32)
     flat = np.asarray(reply.patches, dtype=np.float32).reshape(1440, 4, 32, 32)
     assert np.allclose(np.asarray(reply.surface_z), 0.05 + SLOPE * xs.ravel(), atol=3e-3)
+
+    # Load: with max_pending 0, a burst of full-grid requests is answered, each with patches or
+    # BUSY (one extracts at a time), none dropped; max_pending back to 2, it is served again.
+    setter = wait_for_service(ros_node, SetParameters, "/scoop_patches/set_parameters", 30)
+
+    def max_pending(n: int) -> None:
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=n)
+        result = call(setter, SetParameters.Request(parameters=[Parameter(name="max_pending", value=value)]))
+        assert result.results[0].successful, result.results[0].reason
+
+    max_pending(0)
+    burst = [patches.call_async(request) for _ in range(6)]
+    codes = [wait_future(f, 120, "extract_patches").error_code for f in burst]
+    ok, busy = ExtractPatches.Response.SUCCESS, ExtractPatches.Response.BUSY
+    assert set(codes) <= {ok, busy} and codes.count(ok) >= 1 and codes.count(busy) >= 1, codes
+    max_pending(2)
+    assert call(patches, request, timeout=60).error_code == ok
     assert 0.0 <= flat[:, :3].min() and flat[:, :3].max() <= 1.0
     # Yaw 0 drags towards +x, uphill: the depth channel rises along the patch (~1 mm per source px * slope).
     assert np.mean(flat[0, 3, :, -4:]) > np.mean(flat[0, 3, :, :4]) + 0.005

@@ -371,8 +371,13 @@ class RosPorts:
         req.y = float64_array(grid.start_y)
         req.yaw = float64_array(grid.start_yaw)
         req.packed = self.config.packed_patches
-        res = self._call(
-            self._patches, req, self.config.patches_timeout, MissionCode.PERCEPTION_FAILED, "patch extraction"
+        res = self._call_unless_busy(
+            self._patches,
+            req,
+            self.config.patches_timeout,
+            MissionCode.PERCEPTION_FAILED,
+            "patch extraction",
+            busy=ExtractPatches.Response.BUSY,
         )
         if res.error_code != ExtractPatches.Response.SUCCESS:
             raise StageError(
