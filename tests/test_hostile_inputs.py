@@ -20,10 +20,10 @@ import time
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import ListParameters, SetParameters
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from scoop_bringup.hostile import hostile_message, is_nonsense
+from scoop_bringup.hostile import HUGE_STRING, hostile_message, is_nonsense
 from scoop_bringup.testing import (
     call,
     get_result,
@@ -179,30 +179,55 @@ def _hostile_topics(ros_node, tally: Tally, rng: random.Random) -> None:
         ros_node.destroy_publisher(pub)
 
 
-def _hostile_parameters(ros_node, graph, tally: Tally) -> None:
-    """Every float parameter of every node set to NaN, +-inf and +-1e308: each must be refused."""
-    for label in graph.long_running:  # the one-shot controller switch has exited
-        node_name = "/" + label
+def _hostile_values(value: ParameterValue) -> list[ParameterValue]:
+    """Nonsense of the parameter's own type: non-finite and huge floats, the int64 limits, a huge
+    string, an oversized or non-finite float array (none for bools and other arrays)."""
+    t = value.type
+    if t == ParameterType.PARAMETER_DOUBLE:
+        return [ParameterValue(type=t, double_value=v) for v in HOSTILE_PARAMETER_VALUES]
+    if t == ParameterType.PARAMETER_INTEGER:
+        return [ParameterValue(type=t, integer_value=v) for v in (-(2**63), 2**63 - 1)]
+    if t == ParameterType.PARAMETER_STRING:
+        return [ParameterValue(type=t, string_value="x" * HUGE_STRING)]
+    if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        n = max(1, len(value.double_array_value))
+        return [
+            ParameterValue(type=t, double_array_value=[math.nan] * n),
+            ParameterValue(type=t, double_array_value=[1e308] * n),
+            ParameterValue(type=t, double_array_value=[0.0] * 100_000),
+        ]
+    return []
+
+
+def _graph_nodes(ros_node) -> list[str]:
+    """Every node of the running graph (the sim process holds three), less this test's."""
+    own = ros_node.get_name()
+    return sorted(
+        f"{ns.rstrip('/')}/{name}" for name, ns in ros_node.get_node_names_and_namespaces() if name != own
+    )
+
+
+def _hostile_parameters(ros_node, tally: Tally) -> list[str]:
+    """Every parameter of every node set to nonsense of its type (_hostile_values): each must be
+    refused. Returns the nodes."""
+    nodes = _graph_nodes(ros_node)
+    for node_name in nodes:
         listing = call(
             wait_for_service(ros_node, ListParameters, f"{node_name}/list_parameters"),
             ListParameters.Request(),
         )
         setter = wait_for_service(ros_node, SetParameters, f"{node_name}/set_parameters")
-        from rcl_interfaces.srv import GetParameters
-
         getter = wait_for_service(ros_node, GetParameters, f"{node_name}/get_parameters")
         names = [n for n in listing.result.names if n != "use_sim_time"]
         values = call(getter, GetParameters.Request(names=names)).values
         for name, value in zip(names, values, strict=True):
-            if value.type != ParameterType.PARAMETER_DOUBLE:
-                continue
-            for bad in HOSTILE_PARAMETER_VALUES:
-                p = Parameter(
-                    name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=bad)
-                )
+            for bad in _hostile_values(value):
+                p = Parameter(name=name, value=bad)
                 tally.sent += 1
                 out = call(setter, SetParameters.Request(parameters=[p])).results[0]
-                tally.answer(f"{node_name} {name}={bad}", True, out.successful)
+                shown = str(bad)[:120]
+                tally.answer(f"{node_name} {name}={shown}", True, out.successful)
+    return nodes
 
 
 def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(graph, ros_node, tmp_path):
@@ -225,11 +250,12 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
         assert expected in services, services
     _hostile_goals(ros_node, tally, rng)
     _hostile_topics(ros_node, tally, rng)
-    _hostile_parameters(ros_node, g, tally)
+    nodes = _hostile_parameters(ros_node, tally)
+    assert {"/scoop_sim", "/cartesian_compliance_controller", "/controller_manager"} <= set(nodes), nodes
     g.wait_one_shots()
     dead = [name for name in g.long_running if not g.alive(name)]
     print(
-        f"\n[hostile] {len(services)} services, {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
+        f"\n[hostile] {len(services)} services, {len(nodes)} nodes' parameters, {tally.sent} requests/messages in {time.monotonic() - t0:.0f} s: "
         f"{tally.answered} answered ({tally.nonsense} with nonsense), {len(tally.accepted)} nonsense accepted, "
         f"{len(dead)} dead nodes {dead}, {len(tally.lost)} unanswered at the first sending {tally.lost}"
     )

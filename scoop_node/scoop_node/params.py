@@ -22,7 +22,9 @@ What happens to a parameter:
    constraint as ``additional_constraints``; rclpy enforces type, read-only and range on every
    set before any callback runs;
 2. **checked at start**: each value (default or override) against its own spec (finite,
-   range, choices, length, ``check``); a value that breaks it raises :class:`ParameterError`
+   range, choices, length, ``check``) and the bounds every parameter has (numbers within
+   ``MAX_MAGNITUDE``, arrays of at most ``MAX_ELEMENTS``, strings of at most ``MAX_CHARS``:
+   no parameter of this project means more, and a client's nonsense stops there); a value that breaks it raises :class:`ParameterError`
    (the shared main prints it and exits with code 2);
 3. **validated on set** (on-set callback): each changed value against its spec, then the
    node's ``validate(changes)`` for what involves several parameters or a costly check; a
@@ -45,6 +47,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from scoop_node.errors import ParameterError
 
 KINDS = ("bool", "int", "float", "str", "bool[]", "int[]", "float[]", "str[]")
+MAX_MAGNITUDE = 1e12  # largest |number| of any parameter without a range of its own
+MAX_ELEMENTS = 1024  # longest array of any parameter without a length of its own
+MAX_CHARS = 4096  # longest string (a path, a topic or service name, a YAML spec)
 _SCALAR = {"bool": bool, "int": int, "float": float, "str": str}
 
 
@@ -172,6 +177,16 @@ class Param:
         if self.length is not None and len(items) != self.length:
             what = f" ({self.constraint})" if self.constraint else ""
             return f"{self.name} must have {self.length} values{what}, got {len(items)}"
+        if self.is_array and len(items) > MAX_ELEMENTS:
+            return f"{self.name} must have at most {MAX_ELEMENTS} values, got {len(items)}"
+        if self.range is None and any(
+            isinstance(v, int | float) and not isinstance(v, bool) and abs(v) > MAX_MAGNITUDE for v in items
+        ):
+            return f"{self.name} must be within +-{MAX_MAGNITUDE:g}, got {format_value(value)[:200]}"
+        if any(isinstance(v, str) and len(v) > MAX_CHARS for v in items):
+            return (
+                f"{self.name} must be at most {MAX_CHARS} characters, got {max(len(str(v)) for v in items)}"
+            )
         if self.range is not None:
             lo, hi = self.range
             if not lo <= value <= hi:

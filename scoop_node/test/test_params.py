@@ -142,3 +142,14 @@ def test_a_spec_with_a_name_twice_is_refused(context):
     with pytest.raises(ParameterError, match="twice"):
         Parameters(node, (SPEC[0], SPEC[0]))
     node.destroy_node()
+
+
+def test_every_parameter_refuses_huge_numbers_oversized_arrays_and_huge_strings():
+    axis = Param("up_axis", "float[]", [0.0, 0.0, 1.0], "direction (3)")
+    path = Param("record_dir", "str", "/tmp/records", "folder of the records")
+    gain = Param("gain", "float", 1.0, "a gain with a range of its own", range=(0.0, 1e15))
+    assert axis.problem([0.0, 0.0, 2.0]) == "" and path.problem("/data/missions") == ""
+    assert "within +-1e+12" in axis.problem([1e308, 0.0, 1.0])
+    assert "at most 1024 values" in axis.problem([0.0] * 100_000)
+    assert "at most 4096 characters, got 20000" in path.problem("x" * 20_000)
+    assert gain.problem(1e14) == ""  # a declared range decides instead
