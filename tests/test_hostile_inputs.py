@@ -115,12 +115,12 @@ def succeeded(res) -> tuple[bool, str]:
 
 
 def graph_services(ros_node) -> list[tuple[type, str]]:
-    """Every service the running graph advertises, less SERVICES, GENERIC_SERVICE_TYPES and
-    the actions' services."""
+    """Every service the running graph advertises, less SERVICES, GENERIC_SERVICE_TYPES, the
+    actions' services and the test clients' (this one's, and earlier tests' still listed)."""
     own = {name for _, name in SERVICES}
     found = []
     for name, types in sorted(ros_node.get_service_names_and_types()):
-        if name in own or name.startswith(f"/{ros_node.get_name()}/") or types[0] in GENERIC_SERVICE_TYPES:
+        if name in own or name.startswith("/test_client_") or types[0] in GENERIC_SERVICE_TYPES:
             continue
         if "/_action/" in name:  # an action's own services: _hostile_goals sends its goals
             continue
@@ -200,10 +200,15 @@ def _hostile_values(value: ParameterValue) -> list[ParameterValue]:
 
 
 def _graph_nodes(ros_node) -> list[str]:
-    """Every node of the running graph (the sim process holds three), less this test's."""
-    own = ros_node.get_name()
+    """Every node of the running graph that serves parameters (the sim process holds three),
+    less the test's own clients: this one, and earlier tests' that discovery still lists (CI:
+    a destroyed ``test_client_*`` node was listed, without its services)."""
+    served = {name for name, _ in ros_node.get_service_names_and_types()}
+    names = {f"{ns.rstrip('/')}/{name}" for name, ns in ros_node.get_node_names_and_namespaces()}
     return sorted(
-        f"{ns.rstrip('/')}/{name}" for name, ns in ros_node.get_node_names_and_namespaces() if name != own
+        n
+        for n in names
+        if not n.split("/")[-1].startswith("test_client_") and f"{n}/list_parameters" in served
     )
 
 
@@ -250,6 +255,7 @@ def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(grap
         assert expected in services, services
     _hostile_goals(ros_node, tally, rng)
     _hostile_topics(ros_node, tally, rng)
+    g.wait_one_shots()  # the controller switch has exited (its node is not fuzzed)
     nodes = _hostile_parameters(ros_node, tally)
     assert {"/scoop_sim", "/cartesian_compliance_controller", "/controller_manager"} <= set(nodes), nodes
     g.wait_one_shots()
