@@ -187,7 +187,26 @@ def _model_done(task: Task) -> bool:
     return task.output.is_file() and task.output.with_suffix(".safetensors").is_file()
 
 
+def _stage(tasks: list[Task], spec: RunnerSpec, cluster, done, desc: str, threads: int) -> bool:
+    """Run one stage's tasks (a model each) and print its summary; False if any failed.
+
+    Raises:
+        ExecError: the cluster could not run them.
+    """
+    report = run_tasks(tasks, spec, cluster, done=done, unit="model", desc=desc, cpus_per_task=threads)
+    print(report.summary())
+    return report.ok
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except ExecError as exc:
+        print(f"scoop_sweep: {exc}", file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = argv[argv.index("--") + 1 :] if "--" in argv else []
     own = argv[: argv.index("--")] if "--" in argv else argv
@@ -224,21 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     tasks = sweep_tasks(args, extra)
     cluster = cluster_of(args)
     print(f"scoop_sweep: {len(tasks)} trainings ({cluster.describe()})", flush=True)
-    try:
-        report = run_tasks(
-            tasks,
-            RunnerSpec(TrainRunner),
-            cluster,
-            done=_model_done,
-            unit="model",
-            desc="training",
-            cpus_per_task=args.threads,
-        )
-    except ExecError as exc:
-        print(f"scoop_sweep: {exc}", file=sys.stderr)
-        return 1
-    print(report.summary())
-    if not report.ok:
+    if not _stage(tasks, RunnerSpec(TrainRunner), cluster, _model_done, "training", args.threads):
         print("scoop_sweep: not evaluating: some trainings failed", file=sys.stderr)
         return 1
     if len(patch_specs(tasks)) != 1:
@@ -246,21 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     evals = eval_tasks(args, tasks)
     Path(args.out, "per_model").mkdir(parents=True, exist_ok=True)
-    try:
-        report = run_tasks(
-            evals,
-            RunnerSpec(EvalRunner),
-            cluster,
-            done=_row_done,
-            unit="model",
-            desc="evaluation",
-            cpus_per_task=args.threads,
-        )
-    except ExecError as exc:
-        print(f"scoop_sweep: {exc}", file=sys.stderr)
-        return 1
-    print(report.summary())
-    if not report.ok:
+    if not _stage(evals, RunnerSpec(EvalRunner), cluster, _row_done, "evaluation", args.threads):
         print("scoop_sweep: no tables: some evaluations failed", file=sys.stderr)
         return 1
     rows = [json.loads(t.output.read_text()) for t in evals]
