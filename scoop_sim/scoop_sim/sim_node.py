@@ -348,7 +348,7 @@ class SimNode(Node):
         self.depth_pub = self.create_publisher(Image, "/camera/camera/aligned_depth_to_color/image_raw", 2)
         self.info_pub = self.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 2)
         self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "/force_torque_sensor_broadcaster/wrench", 10)
+        self.wrench_pub = self.create_publisher(WrenchStamped, WRENCH_TOPIC, 10)
         self._ft_bias = np.zeros(6)  # the reading at the last zeroing (force N, torque Nm)
         self.T_tip_flange = np.linalg.inv(matrix_from_pose(CELL.T_flange_tip))
         self.create_service(Trigger, "/io_and_status_controller/zero_ftsensor", self._on_zero_ft)
