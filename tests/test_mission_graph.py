@@ -264,12 +264,17 @@ def test_killed_mission_node_loses_no_outcome(graph, ros_node, tmp_path):
         time.sleep(0.2)
     client = wait_for_action(ros_node, CollectSample, ACTION, timeout=60)
     handle = None
-    for _ in range(5):  # a just-restarted server may miss a request until discovery settles
+    deadline = time.monotonic() + 600
+    while (handle is None or not handle.accepted) and time.monotonic() < deadline:
+        # A just-restarted server may miss a request until discovery settles, or accept it and
+        # lose the answer (CI: "failed to send response"): the resend is then refused while that
+        # goal runs, and accepted once it ended; it resumes from the record with every attempt.
         try:
             handle = send_goal(client, _goal("graph-crash", 3), timeout=5)
-            break
         except TimeoutError:
             continue
+        if not handle.accepted:
+            time.sleep(2.0)
     assert handle is not None and handle.accepted
     res = get_result(handle, timeout=600).result
     assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED, res.error_msg
