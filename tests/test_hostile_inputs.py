@@ -154,7 +154,7 @@ def _hostile_goals(ros_node, tally: Tally, rng: random.Random) -> None:
             goal = hostile_message(action_type.Goal(), rng)
             tally.sent += 1
             try:
-                handle = send_goal(client, goal, timeout=30)
+                handle = send_goal(client, goal, timeout=30, resend=0)
             except TimeoutError:  # the goal request or its answer was lost: counted, then sent again
                 tally.lost.append(f"{name} goal")
                 handle = send_goal(client, goal, timeout=60)

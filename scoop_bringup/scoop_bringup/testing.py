@@ -269,14 +269,15 @@ class _PrintLogger:
         print(f"[testing] {message}", flush=True)
 
 
-def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None, resend: int = 0):
+def send_goal(client, goal, timeout: float = 30.0, feedback_callback=None, resend: int = 2):
     """Send an action goal and return its (accepted or rejected) goal handle.
 
     ``resend``: how many times a goal left unanswered for ``timeout`` s is sent again, with the
     same goal id (``scoop_node.goals.send_goal_once``: it runs at most once, and a copy refused
     after a lost answer is followed by its id), before TimeoutError. DDS drops a service answer
     sent before the server has matched a new client's reader, which on a loaded machine can
-    take longer than the server waits; the hostile-input suite measured 1 of 60 goals lost so."""
+    take longer than the server waits; the hostile-input suite measured 1 of 60 goals lost so.
+    The default (2) makes such a loss cost ``timeout`` s, not the test; ``resend=0`` counts it."""
 
     def wait(future, seconds: float) -> bool:
         done = threading.Event()

@@ -8,7 +8,7 @@
     real_time_factor: 1.0    # simulated s per wall s (physics step fixed by the scene: 4 ms)
     camera_rate: 2.0         # Hz, colour + aligned depth + camera_info (rendered only with subscribers)
     align_depth.enable: true # aligned depth published (realsense-ros's default: off)
-    state_rate: 100.0        # Hz, /joint_states, current_pose, the F/T wrench
+    state_rate: 100.0        # Hz of /clock, /joint_states, current_pose, the F/T wrench
     camera_frame: camera_color_optical_frame
 
 /cartesian_compliance_controller:

@@ -46,6 +46,7 @@ sentence; the simulation keeps running.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -132,7 +133,13 @@ PARAMETERS = (
         "publish the depth aligned to colour (realsense-ros's name and default: off; sim_mission.yaml "
         "turns it on as config/vendor/realsense.yaml does on the real camera)",
     ),
-    Param("state_rate", "float", 100.0, "Hz, joint_states, current_pose and wrench rate", range=(1.0, 500.0)),
+    Param(
+        "state_rate",
+        "float",
+        100.0,
+        "Hz of simulated time (/clock), joint_states, current_pose and wrench rate",
+        range=(1.0, 500.0),
+    ),
     Param("camera_frame", "str", "camera_color_optical_frame", "optical frame id", read_only=True),
     *DIAGNOSTIC_PARAMETERS,
 )
@@ -363,7 +370,8 @@ class SimNode(Node):
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.time
         self._last_cam = -1e9
-        self._last_state = -1e9
+        self._next_state_s = 0.0  # simulated time (s, of /clock) at which the state goes out next
+        self._clock_published = -1  # _clock_steps at the last /clock
         self._frames_published = 0
         self._real_time = (time.monotonic(), self.sim.time)  # (wall, sim) at the last report
         self.diagnostics.health.add_values(self._diagnostic_values)
@@ -458,6 +466,29 @@ class SimNode(Node):
     def _header(self, frame: str) -> Header:
         return Header(stamp=self.get_clock().now().to_msg(), frame_id=frame)
 
+    def _publish_state(self) -> None:
+        """/joint_states, the controller's current_pose and the wrench, each while its controller is active."""
+        if self.manager.is_active(JOINT_STATE_BROADCASTER):
+            self.joint_pub.publish(
+                conv.joint_state(
+                    self.sim.joint_names,
+                    self.sim.joint_positions(),
+                    self.sim.joint_velocities(),
+                    self.sim.data.qfrc_applied[:6],
+                    self._header("base_link"),
+                )
+            )
+        self.controller.publish_state(self._header("base_link"))
+        if self.manager.is_active(FT_BROADCASTER):
+            force, torque = self._flange_wrench()
+            self.wrench_pub.publish(
+                conv.wrench_stamped(
+                    force - self._ft_bias[:3],
+                    torque - self._ft_bias[3:],
+                    self._header("tool0_controller"),
+                )
+            )
+
     def _tick(self) -> None:
         if not self.context.ok():
             return
@@ -471,40 +502,31 @@ class SimNode(Node):
             steps = 100
         self.controller.time_scale = rtf
         self.controller.expire_feedforward()
-        if steps > 0:
+        # The state goes out every 1/state_rate simulated seconds, as a simulator's ros2_control
+        # loop publishes it: a tick that steps in a burst (a loaded machine, a render) publishes
+        # the states of every period it stepped through, so their rate in /clock time does not
+        # fall with the machine's load (it fell to 2 Hz of /clock in CI when counted per tick).
+        period_s, dt = 1.0 / float(self.get_parameter("state_rate").value), self.sim.dt
+        while steps > 0:
+            n = min(steps, max(1, math.ceil((self._next_state_s - self._clock_steps * dt) / dt - 1e-6)))
             try:
-                self.sim.step(steps)
+                self.sim.step(n)
             except Exception as e:
                 why = f"physics step failed ({type(e).__name__}: {e}); the arm holds its last valid pose"
                 self.diagnostics.health.error(why)
                 self.get_logger().error(why, throttle_duration_sec=1.0)
                 self.sim.recover()
-            self._clock_steps += steps
+            steps -= n
+            self._clock_steps += n
+            t = self._clock_steps * dt
+            if t >= self._next_state_s - 1e-6 * dt:
+                self._next_state_s = max(self._next_state_s + period_s, t)
+                self._publish_state()
+        if self._clock_steps != self._clock_published:
+            self._clock_published = self._clock_steps
             ns = round(self._clock_steps * self.sim.dt * 1e9)
             self.clock_pub.publish(Clock(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
         now = time.monotonic()
-        if now - self._last_state >= 1.0 / float(self.get_parameter("state_rate").value):
-            self._last_state = now
-            if self.manager.is_active(JOINT_STATE_BROADCASTER):
-                self.joint_pub.publish(
-                    conv.joint_state(
-                        self.sim.joint_names,
-                        self.sim.joint_positions(),
-                        self.sim.joint_velocities(),
-                        self.sim.data.qfrc_applied[:6],
-                        self._header("base_link"),
-                    )
-                )
-            self.controller.publish_state(self._header("base_link"))
-            if self.manager.is_active(FT_BROADCASTER):
-                force, torque = self._flange_wrench()
-                self.wrench_pub.publish(
-                    conv.wrench_stamped(
-                        force - self._ft_bias[:3],
-                        torque - self._ft_bias[3:],
-                        self._header("tool0_controller"),
-                    )
-                )
         self._publish_truth()
         rate = float(self.get_parameter("camera_rate").value)
         if rate > 0 and now - self._last_cam >= 1.0 / rate:
