@@ -23,7 +23,8 @@ import xml.etree.ElementTree as ET
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-INSTALL = ROOT / "install"
+# tools/isolated_builds.sh points this at the install space of its package-by-package build
+INSTALL = pathlib.Path(os.environ.get("SCOOP_ISOLATION_INSTALL", ROOT / "install"))
 WORKSPACE = sorted(p.parent.name for p in ROOT.glob("*/package.xml"))
 INTERFACES = {
     "scoop_msgs": ("msg", "srv", "action"),
@@ -86,7 +87,11 @@ def isolated_environment(prefixes: list[str]) -> dict[str, str]:
     venv = str(ROOT / ".venv")
     env["AMENT_PREFIX_PATH"] = env["CMAKE_PREFIX_PATH"] = venv
     for key in ("LD_LIBRARY_PATH", "PATH"):
-        env[key] = ":".join(p for p in env.get(key, "").split(":") if p and not p.startswith(str(INSTALL)))
+        env[key] = ":".join(
+            p
+            for p in env.get(key, "").split(":")
+            if p and not p.startswith((str(INSTALL), str(ROOT / "install")))
+        )
     script = "".join(f'. "{INSTALL}/{p}/share/{p}/package.sh"\n' for p in prefixes)
     out = subprocess.run(
         ["bash", "-c", f"set -e\n{script}env -0"], env=env, capture_output=True, check=True, cwd="/"

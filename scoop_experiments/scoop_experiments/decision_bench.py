@@ -5,9 +5,12 @@ patches at the 1,440 distinct starts, the model's posterior for all 11,520 actio
 runs once per distinct start), UCB ranking. Baseline in the same run: one patch and one CNN
 pass per action (11,520), i.e. without the distinct-start index. Also Vol-Max (height map +
 swept-volume intersection + ranking) and one full attempt (observe, decide, plan, execute in
-the simulator, measure) through the mission loop.
+the simulator, measure) through the mission loop. Then decision to plan: the ranked list
+planned in one ``~/plan_first`` request of a trajectory node (in its own ROS domain, loopback
+only) against the mission's former way, a local screen and plan and then ``~/plan``
+(plan_bench.compare; the same path must win both ways).
 
-    scoop_decision_bench [--repeats 5] [--model PATH] [--no-attempt]
+    scoop_decision_bench [--repeats 5] [--model PATH] [--no-attempt] [--plan-rounds 5] [--domain-id 78]
 """
 
 from __future__ import annotations
@@ -19,7 +22,10 @@ import time
 
 import numpy as np
 
+from scoop_bringup.supervisor import MAX_DOMAIN_ID
+from scoop_experiments import plan_bench
 from scoop_experiments.sim_ports import SimPorts
+from scoop_model.cli_args import int_in
 from scoop_model.deep_gp import DeepGP
 from scoop_model.features import Architecture, InputScaling
 from scoop_model.model_io import LoadedModel, load_model
@@ -65,10 +71,19 @@ def _per_action_grid(grid: ActionGrid) -> ActionGrid:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scoop_decision_bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--model", default="")
-    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--repeats", type=int_in(1, 1000), default=5, help="timed runs per figure (default 5)")
+    ap.add_argument("--model", default="", help="model file (default: scoop_model's committed default)")
+    ap.add_argument("--seed", type=int_in(0, 2**31 - 1), default=7, help="the simulated terrain's seed")
     ap.add_argument("--no-attempt", action="store_true", help="skip the full attempt in the simulator")
+    ap.add_argument(
+        "--plan-rounds",
+        type=int_in(0, 1000),
+        default=5,
+        help="ranked lists planned both ways, decision to plan (default 5; 0 = skip)",
+    )
+    ap.add_argument(
+        "--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=78, help="ROS domain of the trajectory node"
+    )
     args = ap.parse_args(argv)
 
     import torch
@@ -129,6 +144,12 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"one full attempt in the simulator: {total:.2f} s wall ({stages}); volume {a.volume * 1e6:.1f} cm^3"
         )
+    if args.plan_rounds:
+        print("decision to plan, the ranked list to its first feasible trajectory:")
+        lines, rc = plan_bench.compare(args.plan_rounds, args.domain_id)
+        print("\n".join(f"  {line}" for line in lines))
+        if rc:
+            return rc
     return 0
 
 

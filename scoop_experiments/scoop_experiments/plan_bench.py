@@ -88,24 +88,22 @@ def _summary(values: list[float]) -> str:
     return f"median {statistics.median(ms):7.1f} ms  (min {min(ms):.1f}, max {max(ms):.1f})"
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="plan_bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rounds", type=int_in(1, 1000), default=10, help="ranked lists to plan (default 10)")
-    ap.add_argument("--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=78)
-    args = ap.parse_args(argv)
+def compare(rounds: int, domain_id: int) -> tuple[list[str], int]:
+    """Plan ``rounds`` ranked lists both ways against one trajectory node in ``domain_id``.
 
+    Returns the printed lines and an exit code (1: the node did not appear, or the two ways
+    chose different paths, which the lines say)."""
     spec = {"package": "scoop_planner", "executable": "trajectory_node", "name": "scoop_trajectory"}
-    with one_node_graph(spec, args.domain_id, "plan_bench") as (node, _sup):
+    with one_node_graph(spec, domain_id, "plan_bench") as (node, _sup):
         plan_client = node.create_client(PlanScoopTrajectory, "/scoop_trajectory/plan")
         first_client = node.create_client(PlanFirstFeasible, "/scoop_trajectory/plan_first")
         for c in (plan_client, first_client):
             if not c.wait_for_service(timeout_sec=120):
-                print(f"plan_bench: {c.srv_name} did not appear within 120 s", file=sys.stderr)
-                return 1
+                return [f"plan_bench: {c.srv_name} did not appear within 120 s"], 1
         local = ScoopTrajectoryPlanner()  # the mission's former planner of its own (defaults)
         q0 = local.measure_pose_joints()
         former, batched, depth = [], [], []
-        for r in range(args.rounds):
+        for r in range(rounds):
             paths = ranked_paths(r)
             t0 = time.perf_counter()
             i_former, _requests = former_way(local, plan_client, paths, q0)
@@ -113,22 +111,27 @@ def main(argv: list[str] | None = None) -> int:
             i_batched = one_request(first_client, paths, q0)
             t2 = time.perf_counter()
             if i_former != i_batched:
-                print(
-                    f"plan_bench: round {r}: the two ways chose paths {i_former} and {i_batched}",
-                    file=sys.stderr,
-                )
-                return 1
+                return [f"plan_bench: round {r}: the two ways chose paths {i_former} and {i_batched}"], 1
             former.append(t1 - t0)
             batched.append(t2 - t1)
             depth.append(i_batched)
-        print(
-            f"{args.rounds} ranked lists of {MAX_PATHS} distinct paths; the first feasible was at ranks "
-            f"{min(depth)}-{max(depth)} (median {statistics.median(depth):.0f})"
-        )
-        print(f"former (local screen + local plan + ~/plan): {_summary(former)}")
-        print(f"one ~/plan_first request:                    {_summary(batched)}")
-        print(f"ratio one request / former: {statistics.median(batched) / statistics.median(former):.2f}")
-        return 0
+    return [
+        f"{rounds} ranked lists of {MAX_PATHS} distinct paths; the first feasible was at ranks "
+        f"{min(depth)}-{max(depth)} (median {statistics.median(depth):.0f})",
+        f"former (local screen + local plan + ~/plan): {_summary(former)}",
+        f"one ~/plan_first request:                    {_summary(batched)}",
+        f"ratio one request / former: {statistics.median(batched) / statistics.median(former):.2f}",
+    ], 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="plan_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rounds", type=int_in(1, 1000), default=10, help="ranked lists to plan (default 10)")
+    ap.add_argument("--domain-id", type=int_in(0, MAX_DOMAIN_ID), default=78)
+    args = ap.parse_args(argv)
+    lines, rc = compare(args.rounds, args.domain_id)
+    print("\n".join(lines), file=sys.stderr if rc else sys.stdout)
+    return rc
 
 
 if __name__ == "__main__":
