@@ -121,7 +121,12 @@ _FLOATS = {  # name: (default, description, min, max)
     "default_max_force": (CELL.default_max_force, "force limit when the goal gives 0, N", 1.0, 1000.0),
     "default_max_tracking_error": (0.15, "tracking-error limit when the goal gives 0, m", 0.001, 1.0),
     "controller_timeout": (3.0, "wait for the controller's pose and parameter services, s", 0.1, 60.0),
-    "state_timeout": (0.5, "largest age of current_pose and of the wrench while streaming, s", 0.01, 10.0),
+    "state_timeout": (
+        CELL.state_timeout,
+        "largest age of current_pose and of the wrench while streaming, s",
+        0.01,
+        10.0,
+    ),
     "max_start_error": (0.05, "largest distance of the trajectory's first pose from the arm, m", 0.001, 1.0),
     "retract_height": (
         CELL.retract_height,

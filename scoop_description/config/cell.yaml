@@ -37,3 +37,7 @@
     # (ScoopSim.execute) abort and retract the same way, so a database holds what the cell measures.
     retract_height: 0.1                              # m
     retract_speed: 0.1                               # m/s
+    # The largest age of the controller's current_pose and of the F/T wrench while a scoop
+    # streams: an older one aborts it (the arm driver's parameter). The preflight's "F/T live"
+    # check and the simulated controller's wrench watch judge a stream's age by the same bound.
+    state_timeout: 0.5                               # s

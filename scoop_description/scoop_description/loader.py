@@ -85,6 +85,7 @@ class CellDescription:
         q_observe: (6,) rad, UR5e joints of the observing pose (the arm out of the camera's view).
         default_max_force: N, force limit on a scoop whose ExecuteScoop goal gives none.
         retract_height, retract_speed: m and m/s of the straight-up pull-out after an abort.
+        state_timeout: s, the largest age of current_pose and of the wrench while streaming.
     """
 
     tray_size: tuple[float, float, float]
@@ -103,6 +104,7 @@ class CellDescription:
     default_max_force: float
     retract_height: float
     retract_speed: float
+    state_timeout: float
 
     def intrinsics(self, width: int | None = None, height: int | None = None) -> np.ndarray:
         """3x3 camera matrix K for an image of width x height px (scaled from the cell's size)."""
@@ -158,6 +160,7 @@ def load_cell(path: Path | str | None = None) -> CellDescription:
         default_max_force=number("default_max_force"),
         retract_height=number("retract_height"),
         retract_speed=number("retract_speed"),
+        state_timeout=number("state_timeout"),
     )
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoop_description import CELL
 from scoop_perception.undistort import MODELS
 
 IMAGE = "sensor_msgs/msg/Image"
@@ -79,7 +80,7 @@ class CellExpectation:
     driver_node: str  # the arm driver's node name (lifecycle state), "" = not checked
     camera_min_rate_hz: float = 1.0
     # The driver aborts a scoop whose current_pose or wrench is older than its state_timeout
-    # (0.5 s), so 5 Hz leaves it two or three states in that time. The UR driver publishes at
+    # (cell.yaml, 0.5 s), so 5 Hz leaves it two or three states in that time. The UR driver publishes at
     # 500 Hz: a rate this low is a misconfigured broadcaster or feedback switch. (10 Hz failed CI:
     # a simulator starved by a loaded machine steps in bursts and published 8.9 Hz of /clock.)
     state_min_rate_hz: float = 5.0
@@ -278,8 +279,13 @@ def _ft_checks(expect: CellExpectation, snap: CellSnapshot) -> list[Check]:
     out = []
     if not snap.forces_n:
         out.append(Check("F/T live", False, f"no wrench on {expect.wrench_topic}"))
-    elif stats.age_s is None or stats.age_s > 0.5:
-        out.append(Check("F/T live", False, f"last wrench {stats.age_s or math.inf:.2f} s old"))
+    elif stats.age_s is None or stats.age_s > CELL.state_timeout:
+        age = math.inf if stats.age_s is None else stats.age_s
+        out.append(
+            Check(
+                "F/T live", False, f"last wrench {age:.2f} s old (limit {CELL.state_timeout:g} s, cell.yaml)"
+            )
+        )
     elif not set(frames) <= set(expect.wrench_frames):
         out.append(
             Check("F/T live", False, f"frame_id {frames}, expected one of {', '.join(expect.wrench_frames)}")

@@ -691,12 +691,12 @@ class RosPorts:
             time.sleep(0.05)
         if self._joints is None:
             raise StageError(MissionCode.EXECUTION_FAILED, f"no joint state on {self.config.joint_states}")
-        q = joints_from_joint_state(list(self._joints.name), list(self._joints.position), JOINT_NAMES)
+        q = self.latest_joints()
         if q is None:
             raise StageError(
                 MissionCode.EXECUTION_FAILED, f"{self.config.joint_states} lacks the UR5e joints"
             )
-        return np.asarray(q, dtype=float)
+        return q
 
     def _at_observe(self) -> bool:
         q = self._current_joints()

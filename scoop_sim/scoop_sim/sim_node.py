@@ -148,7 +148,7 @@ PARAMETERS = (
 # FZI's controller subscribes ~/ft_sensor_wrench; the real cell remaps it to the UR broadcaster's
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
 FT_REMAP = f"/cartesian_compliance_controller/ft_sensor_wrench:={WRENCH_TOPIC}"
-WRENCH_MAX_AGE_S = 0.5  # s, a wrench stream older than this counts as missing (the driver's state_timeout)
+WRENCH_MAX_AGE_S = CELL.state_timeout  # s, a wrench stream older than this counts as missing
 
 
 def controller_arguments(argv: list[str]) -> list[str]:
