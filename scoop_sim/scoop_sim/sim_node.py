@@ -337,8 +337,8 @@ class ControllerManagerNode(Node):
 class SimNode(Node):
     """Steps the simulator in (scaled) real time and publishes the hardware's topics."""
 
-    def __init__(self) -> None:
-        super().__init__("scoop_sim")
+    def __init__(self, context: Context | None = None) -> None:
+        super().__init__("scoop_sim", context=context)
         self.params = Parameters(self, PARAMETERS, apply=self._on_set)
         self.diagnostics = Diagnostics(self)
         g = self.get_parameter
@@ -348,9 +348,9 @@ class SimNode(Node):
                 self.sim.reset(g("seed").value, self._parse_spec(g("terrain_spec").value))
             except SimError as e:
                 self.get_logger().error(f"terrain_spec rejected, using a terrain from the seed: {e}")
-        self.controller = ComplianceControllerNode(self.sim, controller_arguments(sys.argv))
+        self.controller = ComplianceControllerNode(self.sim, controller_arguments(sys.argv), context=context)
         self.manager = ControllerManager.ur_cell()
-        self.controller_manager = ControllerManagerNode(self.manager, self._on_switch)
+        self.controller_manager = ControllerManagerNode(self.manager, self._on_switch, context=context)
         self.rgb_pub = self.create_publisher(Image, "/camera/camera/color/image_raw", 2)
         self.depth_pub = self.create_publisher(Image, "/camera/camera/aligned_depth_to_color/image_raw", 2)
         self.info_pub = self.create_publisher(CameraInfo, "/camera/camera/color/camera_info", 2)
