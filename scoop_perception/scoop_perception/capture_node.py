@@ -168,6 +168,7 @@ class CaptureNode(Node):
         self._undistorter = Undistorter()
 
         self._lock = threading.Condition()
+        self._closing = False  # set by close(): waiting requests end at once
         self._sync: StampSynchronizer[Image] = StampSynchronizer(
             tolerance_s=1.0,  # checked per pair below against the live parameter
             queue_size=self.get_parameter("sync.queue_size").value,
@@ -273,9 +274,18 @@ class CaptureNode(Node):
             return arrival >= requested_at - max_age and pair.stamp >= request_stamp - max_age
 
         with self._lock:
-            if not self._lock.wait_for(fresh, timeout=timeout_s):
+            if not self._lock.wait_for(lambda: self._closing or fresh(), timeout=timeout_s) or self._closing:
                 return None
             return self._latest[1]
+
+    def close(self) -> None:
+        """End every waiting capture now (the node is shutting down): a request that waits for a
+        pair answers TIMEOUT at once instead of holding the executor's shutdown for its timeout
+        (a capture waiting for a simulator that had already exited held SIGINT and SIGTERM off
+        past the launcher's 4 s, and was killed)."""
+        with self._lock:
+            self._closing = True
+            self._lock.notify_all()
 
     def _on_capture(self, request: CaptureObservation.Request, response: CaptureObservation.Response):
         requested_at = time.monotonic()
@@ -291,6 +301,10 @@ class CaptureNode(Node):
             )
             return response
         pair = self._wait_pair(requested_at, request_stamp, timeout)
+        if pair is None and self._closing:
+            response.error_code = CaptureObservation.Response.TIMEOUT
+            response.error_msg = "the capture node is shutting down: no pair was taken"
+            return response
         if pair is None:
             response.error_code = CaptureObservation.Response.TIMEOUT
             response.error_msg = (
@@ -303,7 +317,7 @@ class CaptureNode(Node):
         # within what is left of the request's timeout.
         remaining = max(0.0, timeout - (time.monotonic() - requested_at))
         with self._lock:
-            self._lock.wait_for(lambda: self._info is not None, timeout=remaining)
+            self._lock.wait_for(lambda: self._closing or self._info is not None, timeout=remaining)
             info = self._info
         if info is None:
             response.error_code = CaptureObservation.Response.MISSING_CAMERA_INFO
@@ -378,7 +392,7 @@ class CaptureNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run(CaptureNode, args=args, executor="multi", threads=4)
+    run(CaptureNode, args=args, executor="multi", threads=4, on_stop=CaptureNode.close)
 
 
 if __name__ == "__main__":

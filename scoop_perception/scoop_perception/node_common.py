@@ -7,6 +7,7 @@ The only rclpy module of the package besides the nodes themselves.
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -54,12 +55,15 @@ def pose_parameter(node: Node, name: str) -> np.ndarray:
     return matrix_from_pose(node.get_parameter(name).value)
 
 
-def wait_future(future, timeout_s: float) -> Any | None:
-    """The future's result, or None if it did not complete within timeout_s (the future is
-    then cancelled). Call only from a thread the executor is not blocked on."""
+def wait_future(future, timeout_s: float, stop: threading.Event | None = None) -> Any | None:
+    """The future's result, or None if it did not complete within timeout_s or ``stop`` was set
+    first (the node is shutting down; the future is then cancelled). Call only from a thread
+    the executor is not blocked on."""
     done = threading.Event()
     future.add_done_callback(lambda _future: done.set())
-    if not done.wait(timeout_s):
-        future.cancel()
-        return None
+    end = time.monotonic() + timeout_s
+    while not done.wait(min(0.05, max(0.0, end - time.monotonic()))):
+        if time.monotonic() >= end or (stop is not None and stop.is_set()):
+            future.cancel()
+            return None
     return future.result()

@@ -102,6 +102,7 @@ class VolumeNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_volume")
         self.params = Parameters(self, PARAMETERS)
+        self.closing = threading.Event()  # set when the node shuts down: waits for captures end
         self.diagnostics = Diagnostics(self)
         self.diagnostics.health.set_state(Level.OK, "not calibrated yet (waiting for ~/calibrate_empty)")
         self.cache = ObservationCache(self, self.diagnostics.health)
@@ -146,8 +147,10 @@ class VolumeNode(Node):
         if not self._capture.wait_for_service(timeout_sec=min(timeout, 1.0)):
             raise CaptureFailed(f"capture service {self._capture.srv_name} is not available")
         response = wait_future(
-            self._capture.call_async(CaptureObservation.Request(timeout=timeout)), timeout + 2.0
+            self._capture.call_async(CaptureObservation.Request(timeout=timeout)), timeout + 2.0, self.closing
         )
+        if response is None and self.closing.is_set():
+            raise CaptureFailed("the volume node is shutting down: the capture was given up")
         if response is None:
             raise CaptureFailed(
                 f"capture service {self._capture.srv_name} did not answer within {timeout + 2.0} s"
@@ -235,7 +238,8 @@ class VolumeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run(VolumeNode, args=args, executor="multi", threads=4)
+    # on_stop: a measurement waiting for its capture ends at once instead of holding the shutdown
+    run(VolumeNode, args=args, executor="multi", threads=4, on_stop=lambda node: node.closing.set())
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import signal
 import threading
 import time
 
@@ -311,3 +312,28 @@ def test_capture_takes_the_camera_pose_from_tf_when_told(graph, ros_node) -> Non
     p, q = reply.observation.t_tray_camera.position, reply.observation.t_tray_camera.orientation
     assert (p.x, p.y, p.z) == pytest.approx((0.02, 0.0, 0.9))
     assert abs(q.x) == pytest.approx(1.0)  # camera z down, as cell.yaml's
+
+
+def test_a_capture_waiting_for_a_camera_ends_when_the_node_is_stopped(graph, ros_node) -> None:
+    """SIGINT while a capture waits for a pair that never comes (the simulator already gone, a
+    60 s timeout): the wait ends, the node exits 0 well within the launcher's 3 s before SIGTERM.
+    It used to hold the executor's shutdown for the request's whole timeout and was killed."""
+    running = graph.start(
+        [
+            {
+                "package": "scoop_perception",
+                "executable": "capture_node",
+                "name": "scoop_capture",
+                "parameters": [{"color_topic": "/nobody/color", "depth_topic": "/nobody/depth"}],
+            }
+        ]
+    )
+    capture = wait_for_service(ros_node, CaptureObservation, "/scoop_capture/capture", 60)
+    future = capture.call_async(CaptureObservation.Request(timeout=60.0))
+    time.sleep(2.0)  # the request reached the node and waits there
+    assert not future.done(), "the capture answered without a camera"
+    t0 = time.monotonic()
+    running.supervisor.signal_node("scoop_capture", signal.SIGINT)
+    code = running.wait_exit("scoop_capture", timeout=30.0)
+    took = time.monotonic() - t0
+    assert code == 0 and took < 3.0, (code, took, running.output("scoop_capture")[-2000:])
