@@ -371,7 +371,6 @@ class SimNode(Node):
         self._sim0 = self.sim.time
         self._last_cam = -1e9
         self._next_state_s = 0.0  # simulated time (s, of /clock) at which the state goes out next
-        self._clock_published = -1  # _clock_steps at the last /clock
         self._frames_published = 0
         self._real_time = (time.monotonic(), self.sim.time)  # (wall, sim) at the last report
         self.diagnostics.health.add_values(self._diagnostic_values)
@@ -507,6 +506,7 @@ class SimNode(Node):
         # the states of every period it stepped through, so their rate in /clock time does not
         # fall with the machine's load (it fell to 2 Hz of /clock in CI when counted per tick).
         period_s, dt = 1.0 / float(self.get_parameter("state_rate").value), self.sim.dt
+        stepped = steps > 0
         while steps > 0:
             n = min(steps, max(1, math.ceil((self._next_state_s - self._clock_steps * dt) / dt - 1e-6)))
             try:
@@ -522,8 +522,7 @@ class SimNode(Node):
             if t >= self._next_state_s - 1e-6 * dt:
                 self._next_state_s = max(self._next_state_s + period_s, t)
                 self._publish_state()
-        if self._clock_steps != self._clock_published:
-            self._clock_published = self._clock_steps
+        if stepped:
             ns = round(self._clock_steps * self.sim.dt * 1e9)
             self.clock_pub.publish(Clock(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
         now = time.monotonic()
