@@ -102,7 +102,7 @@ class VolumeNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_volume")
         self.params = Parameters(self, PARAMETERS)
-        self.closing = threading.Event()  # set when the node shuts down: waits for captures end
+        self.closing = threading.Event()  # set by close(): a wait for a capture ends at once
         self.diagnostics = Diagnostics(self)
         self.diagnostics.health.set_state(Level.OK, "not calibrated yet (waiting for ~/calibrate_empty)")
         self.cache = ObservationCache(self, self.diagnostics.health)
@@ -140,6 +140,11 @@ class VolumeNode(Node):
             "wall_band",
         )
         return ScoopOpening(**{name: float(self.get_parameter(f"opening.{name}").value) for name in names})
+
+    def close(self) -> None:
+        """The node is shutting down: a measurement waiting for its capture gives it up at once
+        instead of holding the executor's shutdown (as CaptureNode.close does for its waits)."""
+        self.closing.set()
 
     def capture(self) -> Observation:
         """One fresh observation from the capture node."""
@@ -238,8 +243,7 @@ class VolumeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    # on_stop: a measurement waiting for its capture ends at once instead of holding the shutdown
-    run(VolumeNode, args=args, executor="multi", threads=4, on_stop=lambda node: node.closing.set())
+    run(VolumeNode, args=args, executor="multi", threads=4, on_stop=VolumeNode.close)
 
 
 if __name__ == "__main__":
