@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -198,12 +199,14 @@ class FirstFeasible:
         trajectory: its plan (None when none planned).
         failures: codes (SUCCESS..DISCONTINUOUS) of the actions tried before it, in order.
         planned: full plans made (the last one succeeded when ``index >= 0``).
+        stopped: the ``stop`` event ended the search before an action planned.
     """
 
     index: int
     trajectory: PlannedTrajectory | None
     failures: list[int]
     planned: int
+    stopped: bool = False
 
 
 @dataclass
@@ -656,18 +659,23 @@ class ScoopTrajectoryPlanner:
         actions: Sequence[tuple[float, float, float, float, float]],
         start_joints: np.ndarray,
         max_plans: int = 0,
+        stop: threading.Event | None = None,
     ) -> FirstFeasible:
         """Plan the first feasible of ranked actions ``(x, y, yaw, depth, surface_z)`` from ``start_joints``.
 
         Each action is screened (:meth:`screen`, a few ms) and, if it passes, planned in full
         (:meth:`plan`, ~0.1 s), best first, until one plans or ``max_plans`` (> 0) full plans
-        have failed. One call does what a client would otherwise ask action by action.
+        have failed. One call does what a client would otherwise ask action by action. A set
+        ``stop`` event ends the search before the next action (``stopped``: a node shutting down
+        answers within one plan instead of after the whole list).
         """
         failures: list[int] = []
         planned = 0
         for i, (x, y, yaw, depth, surface_z) in enumerate(actions):
             if max_plans > 0 and planned >= max_plans:
                 break
+            if stop is not None and stop.is_set():
+                return FirstFeasible(-1, None, failures, planned, stopped=True)
             quick = self.screen(x, y, yaw, depth, surface_z, start_joints)
             if quick is not None:
                 failures.append(int(quick.code))

@@ -161,6 +161,7 @@ class TrajectoryNode(Node):
     def __init__(self) -> None:
         super().__init__("scoop_trajectory")
         self._lock = threading.Condition()
+        self._stopping = threading.Event()  # set on shutdown: a search in progress ends early
         self._latest_joints: np.ndarray | None = None
         self.params = Parameters(self, PARAMETERS, validate=self._check, apply=self._apply)
         self._planner = ScoopTrajectoryPlanner(self._config_from({}))
@@ -256,6 +257,14 @@ class TrajectoryNode(Node):
             self._planner = planner
             self._candidate = None
 
+    def close(self) -> None:
+        """End the work in progress (called once spinning ended): a ~/plan_first search stops
+        before its next action and a request waiting for /joint_states gives up, so the node
+        exits within one plan of SIGINT instead of after the whole ranked list."""
+        self._stopping.set()
+        with self._lock:
+            self._lock.notify_all()
+
     # ------------------------------------------------------------------ callbacks
     def _on_joint_state(self, msg: JointState) -> None:
         self._joints_watch.tick()
@@ -270,7 +279,9 @@ class TrajectoryNode(Node):
         for up to joint_states_timeout just after start-up); (planner, None, why) if there are none."""
         wait_s = float(self.get_parameter("joint_states_timeout").value) if len(start_joints) == 0 else 0.0
         with self._lock:
-            self._lock.wait_for(lambda: self._latest_joints is not None, timeout=wait_s)
+            self._lock.wait_for(
+                lambda: self._latest_joints is not None or self._stopping.is_set(), timeout=wait_s
+            )
             planner, latest = self._planner, self._latest_joints
         if len(start_joints):
             return planner, np.asarray(start_joints, dtype=float), ""
@@ -334,11 +345,18 @@ class TrajectoryNode(Node):
             (a.x, a.y, a.yaw, a.depth, z) for a, z in zip(request.actions, request.surface_z, strict=True)
         ]
         try:
-            found = planner.plan_first(ranked, start, int(request.max_plans))
+            found = planner.plan_first(ranked, start, int(request.max_plans), stop=self._stopping)
         except Exception as exc:  # a planner bug must not take the node down
             return self._planner_bug(exc, response, PlanFirstFeasible.Response.INVALID_REQUEST)
         response.failure_codes = found.failures
         response.planned = found.planned
+        if found.stopped:
+            response.error_code = PlanFirstFeasible.Response.SHUTTING_DOWN
+            response.error_msg = (
+                f"the trajectory node is shutting down: stopped after {len(found.failures)} of "
+                f"{n} actions, none planned"
+            )
+            return response
         if found.trajectory is None:
             counts = {CODE_NAMES.get(c, str(c)): found.failures.count(c) for c in sorted(set(found.failures))}
             response.error_code = PlanFirstFeasible.Response.NONE_FEASIBLE
@@ -379,7 +397,7 @@ class TrajectoryNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run(TrajectoryNode, args=args, executor="multi", threads=None)
+    run(TrajectoryNode, args=args, executor="multi", threads=None, on_stop=TrajectoryNode.close)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -90,6 +91,30 @@ def test_plan_first_skips_what_cannot_be_scooped_and_plans_the_first_that_can() 
     limited = PLANNER.plan_first([ACTIONS[1], ACTIONS[1], ACTIONS[0]], HOME, max_plans=1)
     assert limited.planned <= 1
     assert PLANNER.plan_first([], HOME).index == -1
+
+
+class _SetAfter(threading.Event):
+    """A stop event that reads as set from its ``n``-th check on (a shutdown mid-search)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        self.n = n
+
+    def is_set(self) -> bool:
+        self.n -= 1
+        return self.n < 0 or super().is_set()
+
+
+def test_plan_first_stops_before_the_next_action_once_its_stop_event_is_set() -> None:
+    far = (0.44, 0.29, 0.0, 0.05, 0.10)
+    ranked = [far, ACTIONS[1], ACTIONS[0]]  # ACTIONS[0] would plan
+    found = PLANNER.plan_first(ranked, HOME, stop=_SetAfter(2))
+    assert found.stopped and found.index == -1 and found.trajectory is None
+    assert len(found.failures) == 2 and found.planned <= 1  # the two before it, not ACTIONS[0]
+    already = threading.Event()
+    already.set()
+    assert PLANNER.plan_first(ranked, HOME, stop=already) == tj.FirstFeasible(-1, None, [], 0, stopped=True)
+    assert not PLANNER.plan_first(ranked, HOME, stop=threading.Event()).stopped
 
 
 def test_error_codes_match_the_service() -> None:

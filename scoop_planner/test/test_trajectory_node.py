@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 
 import numpy as np
@@ -12,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from scoop_bringup.testing import call, wait_for_service
 from scoop_msgs.msg import ScoopAction
-from scoop_msgs.srv import PlanScoopTrajectory
+from scoop_msgs.srv import PlanFirstFeasible, PlanScoopTrajectory
 from scoop_planner.trajectory import ScoopTrajectoryPlanner
 from scoop_planner.ur5e_kinematics import JOINT_NAMES
 
@@ -67,6 +68,27 @@ def test_plans_and_reports_errors_while_staying_up(planner, ros_node) -> None:
         r = call(client, bad, timeout=30)
         assert r.error_code == PlanScoopTrajectory.Response.INVALID_REQUEST and phrase in r.error_msg
     assert g.alive("scoop_trajectory")
+
+
+def test_sigint_ends_a_long_plan_first_search_at_once(planner, ros_node) -> None:
+    """SIGINT while ~/plan_first works down a long ranked list (the mission's lists hold up to
+    max_screen_tries paths, seconds of screening): the search stops before its next action and
+    the node exits 0 at once instead of after the whole list (it held a graph's SIGINT 5.3 s)."""
+    g, _ = planner
+    client = wait_for_service(ros_node, PlanFirstFeasible, "/scoop_trajectory/plan_first", timeout=60)
+    req = PlanFirstFeasible.Request()
+    far = ScoopAction(x=0.44, y=0.29, yaw=0.0, depth=0.05, stiffness=ScoopAction.STIFFNESS_HARD)
+    req.actions = [far] * 20000  # each screened out in ~2 ms: ~40 s in all
+    req.surface_z = [0.1] * len(req.actions)
+    req.start_joints = [float(v) for v in HOME]
+    future = client.call_async(req)
+    time.sleep(2.0)  # the request reached the node, which screens
+    assert not future.done(), "the whole list was screened already"
+    t0 = time.monotonic()
+    g.supervisor.signal_node("scoop_trajectory", signal.SIGINT)
+    code = g.wait_exit("scoop_trajectory", timeout=60.0)
+    took = time.monotonic() - t0
+    assert code == 0 and took < 3.0, (code, took, g.output("scoop_trajectory")[-2000:])
 
 
 def test_empty_start_joints_use_joint_states(planner, ros_node) -> None:
