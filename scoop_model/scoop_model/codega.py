@@ -16,9 +16,7 @@
    the GP's outputscale and noise are then fitted by NLML on their residual tasks, the head and
    lengthscale fixed (held-out residuals, as the deployment's are); with
    ``TrainConfig.spread_fit`` = ``z2`` both are then scaled by one factor so that the held-out
-   query residuals' mean z^2 is 1 on average over 0 and 10 shots (``match_spread``). With
-   ``TrainConfig.scale_prior`` = ``fit`` the per-terrain scale prior's nu is fitted on the same
-   tasks first (``fit_scale_dof``) and the spread match accounts for it.
+   query residuals' mean z^2 is 1 on average over 0 and 10 shots (``match_spread``).
 """
 
 from __future__ import annotations
@@ -32,7 +30,7 @@ import torch
 from tqdm import tqdm
 
 from scoop_model.config import TrainConfig
-from scoop_model.deep_gp import DeepGP, safe_cholesky
+from scoop_model.deep_gp import DeepGP
 from scoop_model.early_stopping import EarlyStopping
 from scoop_model.errors import ModelError
 from scoop_model.features import Architecture, InputScaling, action_inputs
@@ -179,76 +177,17 @@ def calibrate_gp(model: DeepGP, residuals: list[ResidualTask], steps: int = 300,
     }
 
 
-SCALE_DOF_GRID = tuple(float(v) for v in np.geomspace(0.5, 1000.0, 61))  # nu tried by fit_scale_dof
-
-
-def multivariate_t_loglik(quadratic: np.ndarray, logdet: np.ndarray, n: np.ndarray, nu: float) -> float:
-    """Sum over tasks of log t_nu(r; 0, K) = the Gaussian N(0, s^2 K) integrated over
-    s^2 ~ InvGamma(nu / 2, nu / 2); per task its quadratic form r' K^-1 r, log det K and size n
-    (each (T,)). nu = inf gives the Gaussian."""
-    if math.isinf(nu):
-        return float(np.sum(-0.5 * quadratic - 0.5 * logdet - 0.5 * n * math.log(2 * math.pi)))
-    lg = np.vectorize(math.lgamma)
-    return float(
-        np.sum(
-            lg((nu + n) / 2.0)
-            - math.lgamma(nu / 2.0)
-            - 0.5 * n * math.log(nu * math.pi)
-            - 0.5 * logdet
-            - 0.5 * (nu + n) * np.log1p(quadratic / nu)
-        )
-    )
-
-
-def fit_scale_dof(model: DeepGP, residuals: list[ResidualTask], grid: tuple = SCALE_DOF_GRID) -> dict:
-    """Set ``model.gp.scale_dof`` to the nu (of ``grid`` and inf) that maximises the held-out
-    residual tasks' multivariate-t marginal likelihood, kernel and its scale fixed: how much the
-    tasks' own residual scales r' K^-1 r / n spread around the fitted covariance's. Returns nu,
-    the log-likelihoods of it and of the Gaussian (nu = inf) and the spread of the scales."""
-    if not residuals:
-        raise ModelError("no held-out residual tasks to fit the scale prior on: raise calibration_fraction")
-    gp = model.gp
-    quad, logdet, n = [], [], []
-    with torch.no_grad():
-        for rt in residuals:
-            chol = safe_cholesky(gp.train_covariance(model.kernel_head(rt.features, rt.actions)))
-            r = rt.residual.to(torch.float64)
-            w = torch.linalg.solve_triangular(chol, r.unsqueeze(-1), upper=False).squeeze(-1)
-            quad.append(float(w @ w))
-            logdet.append(2.0 * float(torch.log(torch.diagonal(chol)).sum()))
-            n.append(len(r))
-    quad_a, logdet_a, n_a = np.asarray(quad), np.asarray(logdet), np.asarray(n, dtype=np.float64)
-    scores = {nu: multivariate_t_loglik(quad_a, logdet_a, n_a, nu) for nu in (*grid, math.inf)}
-    best = max(scores, key=lambda nu: scores[nu])
-    with torch.no_grad():
-        gp.scale_dof.fill_(best)
-    scales = quad_a / n_a
-    return {
-        "tasks": len(residuals),
-        "scale_dof": None if math.isinf(best) else best,
-        "loglik": scores[best],
-        "loglik_gaussian": scores[math.inf],
-        "task_scale_quantiles": [float(v) for v in np.quantile(scales, [0.1, 0.5, 0.9])],
-    }
-
-
 SPREAD_SHOTS = (0, 10)  # shot counts whose held-out z^2 match_spread brings to 1 (Table I's 0 and 10)
 
 
 def held_out_z2(
-    corr: list[np.ndarray],
-    residuals: list[np.ndarray],
-    outputscale: float,
-    noise: float,
-    splits: list[list],
-    scale_dof: float = math.inf,
+    corr: list[np.ndarray], residuals: list[np.ndarray], outputscale: float, noise: float, splits: list[list]
 ) -> dict[int, float]:
     """Mean z^2 of the query residuals per shot count, over tasks and their splits.
 
     corr: per task (n, n) kernel correlation (unit diagonal); residuals: per task (n,);
     splits: per task a list of (shots, support index (k,), query index (m,)).
-    z = (r_q - posterior mean) / sqrt(factor (posterior variance + noise)), the factor
-    ``(nu + r_s' K_ss^-1 r_s) / (nu + k)`` of ``RBFGP.scale_factor`` (1 for nu = inf).
+    z = (r_q - posterior mean) / sqrt(posterior variance + noise).
     """
     sums: dict[int, list[float]] = {}
     for c, r, task_splits in zip(corr, residuals, splits, strict=True):
@@ -264,8 +203,6 @@ def held_out_z2(
                 w = np.linalg.solve(chol, r[s])
                 mean = v.T @ w
                 var = np.maximum(outputscale - (v * v).sum(axis=0), 1e-12) + noise
-                if not math.isinf(scale_dof):
-                    var = var * (scale_dof + float(w @ w)) / (scale_dof + k)
                 z2 = float(np.mean((rq - mean) ** 2 / var))
             sums.setdefault(k, []).append(z2)
     return {k: float(np.mean(v)) for k, v in sums.items()}
@@ -277,9 +214,7 @@ def match_spread(
     """Scale ``model.gp``'s outputscale and noise by one factor c so that on the held-out residual
     tasks the query residuals' mean z^2 is 1 on geometric average over the shot counts ``shots``
     (support drawn from the task, the rest queried, ``draws`` splits per task). Every predictive
-    variance scales by c and z^2 by 1 / c, so c = exp(mean log z^2) closes it (with a finite
-    ``scale_dof`` the support's scale factor falls as c grows, so c is found by bisection on
-    log c); the posterior mean,
+    variance scales by c and z^2 by 1 / c, so c = exp(mean log z^2) closes it; the posterior mean,
     and with it the adaptation, is unchanged (scaling the two apart was tried: on held-out
     materials it bought z^2 with a noise so large that support hardly moved the mean). Returns
     the z^2 and parameters before and after."""
@@ -303,25 +238,12 @@ def match_spread(
                     task_splits.append((k, perm[:k], perm[k:]))
         splits.append(task_splits)
     os0, noise0 = float(gp.outputscale.detach()), float(gp.noise.detach())
-    dof = float(gp.scale_dof)
-    before = held_out_z2(corr, rs, os0, noise0, splits, dof)
-
-    def log_z2(log_c: float) -> float:  # decreasing in c
-        z2 = held_out_z2(corr, rs, os0 * math.exp(log_c), noise0 * math.exp(log_c), splits, dof)
-        return float(np.mean([math.log(v) for v in z2.values()]))
-
-    log_c = float(np.mean([math.log(v) for v in before.values()]))  # exact for nu = inf
-    if not math.isinf(dof):
-        lo, hi = -12.0, 12.0
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if log_z2(mid) > 0.0 else (lo, mid)
-        log_c = 0.5 * (lo + hi)
-    c = math.exp(log_c)
+    before = held_out_z2(corr, rs, os0, noise0, splits)
+    c = math.exp(float(np.mean([math.log(v) for v in before.values()])))
     with torch.no_grad():
         gp.covar.outputscale = os0 * c
         gp.likelihood.noise = noise0 * c
-    after = held_out_z2(corr, rs, os0 * c, noise0 * c, splits, dof)
+    after = {k: v / c for k, v in before.items()}  # every variance scaled by c: z^2 by 1 / c
     return {
         "tasks": len(residuals),
         "factor": c,
@@ -403,8 +325,6 @@ def train_codega(
     report["kernel"] = fit_kernel(model, train_res, cfg)
     if held_out:
         report["calibration"] = calibrate_gp(model, calib_res)
-        if cfg.scale_prior == "fit":
-            report["scale_prior"] = fit_scale_dof(model, calib_res)
         if cfg.spread_fit == "z2":
             report["spread"] = match_spread(model, calib_res, seed=cfg.seed)
     report["residual_tasks"] = len(train_res) + len(calib_res)

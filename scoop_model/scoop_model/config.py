@@ -38,7 +38,6 @@ CHOICES = {
     "kernel_design": ("final", "fold-average"),
     "volume_transform": VOLUME_TRANSFORMS,
     "spread_fit": ("z2", "nlml"),
-    "scale_prior": ("off", "fit"),
 }
 
 
@@ -77,11 +76,7 @@ class TrainConfig:
     noise are then fitted by marginal likelihood on their residual tasks (0: no such step);
     ``spread_fit`` ``z2`` (ours) then scales both by one factor so that the held-out query
     residuals' mean z^2 is 1 on average over 0 and 10 shots (``codega.match_spread``; the
-    posterior mean is unchanged), ``nlml`` keeps the marginal fit. ``scale_prior`` ``fit`` (ours)
-    gives each deployment terrain its own covariance scale s^2 ~ InvGamma(nu / 2, nu / 2), nu
-    fitted by the multivariate-t marginal likelihood of the held-out residual tasks before the
-    spread fit (``codega.fit_scale_dof``; ``deep_gp.RBFGP``): support residuals larger than the
-    training terrains' widen the predictive spread; ``off`` keeps one scale for every terrain.
+    posterior mean is unchanged), ``nlml`` keeps the marginal fit.
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
     ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
     square root of the volume (``features.InputScaling``).
@@ -110,7 +105,6 @@ class TrainConfig:
     volume_transform: str = "sqrt"  # measured on the simulator databases: scoop_model README
     calibration_fraction: float = 0.2
     spread_fit: str = CHOICES["spread_fit"][0]
-    scale_prior: str = CHOICES["scale_prior"][0]
     progress: bool = True
 
     def __post_init__(self) -> None:

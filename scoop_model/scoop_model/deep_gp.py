@@ -42,13 +42,7 @@ def safe_cholesky(matrix: torch.Tensor) -> torch.Tensor:
 class RBFGP(nn.Module):
     """Zero-mean GP on latent kernel inputs: outputscale * RBF(lengthscale) + Gaussian noise.
 
-    Hyperparameters are gpytorch modules kept in float64. With a finite ``scale_dof`` nu (a
-    buffer; inf = off, the plain GP) the whole covariance of a terrain is s^2 (kernel + noise)
-    with s^2 ~ InvGamma(nu / 2, nu / 2): a novel material whose residuals are larger or smaller
-    than the training terrains' rescales its own predictive spread as support arrives. The
-    posterior of s^2 given S support residuals r has the factor
-    ``(nu + r' K^-1 r) / (nu + S)`` (1 at zero shots, the support's own scale r' K^-1 r / S for
-    S >> nu) on every predictive variance; the posterior mean does not change.
+    Hyperparameters are gpytorch modules kept in float64.
     """
 
     def __init__(self) -> None:
@@ -58,7 +52,6 @@ class RBFGP(nn.Module):
         self.covar.outputscale = 0.5
         self.covar.base_kernel.lengthscale = 1.0
         self.likelihood.noise = 0.1
-        self.register_buffer("scale_dof", torch.tensor(math.inf, dtype=torch.float64))
         self.double()
 
     @property
@@ -102,40 +95,28 @@ class RBFGP(nn.Module):
         nll = 0.5 * residual @ alpha + torch.log(torch.diagonal(chol)).sum() + 0.5 * n * math.log(2 * math.pi)
         return nll / n
 
-    def scale_factor(self, quadratic: torch.Tensor | float, n: int) -> torch.Tensor:
-        """The posterior scale factor ``(nu + r' K^-1 r) / (nu + n)`` for ``n`` support residuals
-        whose quadratic form is ``quadratic``; 1 when ``scale_dof`` is inf or n = 0."""
-        nu = self.scale_dof.reshape(())
-        one = torch.ones((), dtype=torch.float64)
-        if n == 0 or torch.isinf(nu):
-            return one
-        return (nu + torch.as_tensor(quadratic, dtype=torch.float64)) / (nu + n)
-
     def posterior(
         self, z_query: torch.Tensor, z_support: torch.Tensor, residual_support: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Posterior of the latent residual at the queries given noisy support residuals.
 
         z_query: (N, L) or (G, N, L); z_support: (S, L) or (G, S, L), S may be 0;
         residual_support: (S,).
-        Returns mean (N,) and variance of the latent function (N,), float64, and the scale
-        factor (a scalar, ``scale_factor``) already applied to that variance. Add
-        ``noise * factor`` for the variance of a new observation.
+        Returns mean (N,) and variance of the latent function (N,), float64. Add ``noise``
+        for the variance of a new observation.
         """
         zq = z_query.to(torch.float64)
         prior_var = self.outputscale.expand(zq.shape[-2]).clone()
         if z_support.shape[-2] == 0:
-            return torch.zeros_like(prior_var), prior_var, self.scale_factor(0.0, 0)
+            return torch.zeros_like(prior_var), prior_var
         zs = z_support.to(torch.float64)
-        r = residual_support.to(torch.float64)
         chol = safe_cholesky(self.train_covariance(zs))
         k_qs = self.kernel(zq, zs)
-        alpha = torch.cholesky_solve(r.unsqueeze(-1), chol).squeeze(-1)
+        alpha = torch.cholesky_solve(residual_support.to(torch.float64).unsqueeze(-1), chol).squeeze(-1)
         mean = k_qs @ alpha
         v = torch.linalg.solve_triangular(chol, k_qs.T, upper=False)
-        factor = self.scale_factor(r @ alpha, r.shape[0])
-        var = (prior_var - (v * v).sum(dim=0)).clamp_min(1e-12) * factor
-        return mean, var, factor
+        var = (prior_var - (v * v).sum(dim=0)).clamp_min(1e-12)
+        return mean, var
 
 
 class DeepGP(nn.Module):
@@ -231,8 +212,8 @@ class DeepGP(nn.Module):
         else:
             z_s = self.latent(features_s, actions_s)
             r_s = y_s.to(torch.float64) - self.mean(features_s, actions_s).to(torch.float64)
-        mu, var, factor = self.gp.posterior(z_q, z_s, r_s)
-        return m_q + mu, var + self.gp.noise * factor
+        mu, var = self.gp.posterior(z_q, z_s, r_s)
+        return m_q + mu, var + self.gp.noise
 
 
 class MeanOnly(nn.Module):

@@ -25,9 +25,6 @@ from scoop_model.features import Architecture, InputScaling, action_inputs
 
 FORMAT = "scoop_model/1"
 METHODS = {"codega": DeepGP, "dkmt": DeepGP, "cnp": CNP, "mean": MeanOnly}
-# Tensors added after models were first saved; a file without one keeps the module's default
-# (gp.scale_dof: inf, the GP without a per-terrain scale).
-OPTIONAL_TENSORS = ("gp.scale_dof",)
 
 
 def model_paths(path: str | os.PathLike) -> tuple[Path, Path]:
@@ -97,7 +94,6 @@ def load_model(path: str | os.PathLike, name: str | None = None) -> LoadedModel:
     module = METHODS[method](arch, scaling)
     state = load_file(str(weights_path))
     missing, unexpected = module.load_state_dict(state, strict=False)
-    missing = [k for k in missing if k not in OPTIONAL_TENSORS]  # older files: the default stays
     if missing or unexpected:
         raise ModelError(f"model {weights_path}: missing tensors {missing}, unexpected tensors {unexpected}")
     module.eval()

@@ -69,11 +69,6 @@ HYPER_PARAMETERS = {
         "CoDeGa: after that fit, 'z2' scales outputscale and noise by one factor so the held-out query "
         "residuals' mean z^2 is 1 on average over 0 and 10 shots; 'nlml' keeps the marginal fit",
     ),
-    "scale_prior": (
-        str,
-        "CoDeGa: 'fit' = each terrain's covariance scale is inverse-gamma with nu fitted on the held-out "
-        "residual tasks (support residuals rescale the predictive spread); 'off' = one scale for all",
-    ),
 }
 
 

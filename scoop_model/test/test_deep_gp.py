@@ -24,7 +24,7 @@ def test_posterior_matches_closed_form_on_fixed_features():
     gp.likelihood.noise = 0.05
     zs, zq, r = rng.normal(size=(7, 3)), rng.normal(size=(5, 3)), rng.normal(size=7)
     with torch.no_grad():
-        mean, var, _ = gp.posterior(torch.as_tensor(zq), torch.as_tensor(zs), torch.as_tensor(r))
+        mean, var = gp.posterior(torch.as_tensor(zq), torch.as_tensor(zs), torch.as_tensor(r))
     K = rbf(zs, zs, 0.8, 1.3) + 0.05 * np.eye(7)
     k = rbf(zq, zs, 0.8, 1.3)
     expected_mean = k @ np.linalg.solve(K, r)
@@ -42,7 +42,7 @@ def test_zero_shot_is_the_prior():
     gp = RBFGP()
     zq = torch.randn(4, 3, dtype=torch.float64)
     with torch.no_grad():
-        mean, var, _ = gp.posterior(zq, zq[:0], torch.zeros(0, dtype=torch.float64))
+        mean, var = gp.posterior(zq, zq[:0], torch.zeros(0, dtype=torch.float64))
     assert torch.all(mean == 0)
     np.testing.assert_allclose(var.numpy(), float(gp.outputscale))
 
@@ -69,7 +69,7 @@ def test_duplicated_support_is_handled_and_nan_gives_a_model_error():
     gp.likelihood.noise = 1e-4
     z = torch.zeros(5, 3, dtype=torch.float64)  # identical inputs: K is rank one + noise
     with torch.no_grad():
-        mean, var, _ = gp.posterior(z[:1], z, torch.ones(5, dtype=torch.float64))
+        mean, var = gp.posterior(z[:1], z, torch.ones(5, dtype=torch.float64))
     assert torch.isfinite(mean).all() and torch.isfinite(var).all()
     z_nan = z.clone()
     z_nan[0, 0] = float("nan")

@@ -107,8 +107,8 @@ def test_fold_average_kernel_is_the_mean_of_the_fold_kernels():
     torch.testing.assert_close(gp.kernel(a, b), expected)
     assert torch.allclose(torch.diagonal(gp.kernel(a, a)), torch.tensor(1.7, dtype=torch.float64))
     # One group in 3-D is the single kernel.
-    mean2, var2, _ = gp.posterior(a[0], b[0], torch.ones(6))
-    mean3, var3, _ = gp.posterior(a[:1], b[:1], torch.ones(6))
+    mean2, var2 = gp.posterior(a[0], b[0], torch.ones(6))
+    mean3, var3 = gp.posterior(a[:1], b[:1], torch.ones(6))
     torch.testing.assert_close((mean2, var2), (mean3, var3))
 
 
@@ -273,77 +273,3 @@ def test_match_spread_brings_held_out_z2_to_one_and_keeps_the_posterior_mean():
     assert 0.7 < z2[0] < 1.4 and 0.7 < z2[10] < 1.4
     with pytest.raises(ModelError, match="calibration_fraction"):
         codega.match_spread(model, [])
-
-
-def _scaled_tasks(model: DeepGP, scales: list[float], seed: int) -> list:
-    """Residual tasks drawn from the model's own GP, task i's whole covariance times scales[i]."""
-    gen = torch.Generator().manual_seed(seed)
-    out = []
-    for i, s2 in enumerate(scales):
-        feats = torch.randn(60, 64, generator=gen).abs()
-        actions = torch.randn(60, 2, generator=gen)
-        with torch.no_grad():
-            cov = s2 * model.gp.train_covariance(model.kernel_head(feats, actions))
-        r = torch.linalg.cholesky(cov) @ torch.randn(60, generator=gen, dtype=torch.float64)
-        out.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r))
-    return out
-
-
-def test_the_scale_prior_is_fitted_on_tasks_whose_scales_differ_and_left_off_when_they_do_not():
-    torch.manual_seed(0)
-    model = DeepGP(Architecture(), InputScaling()).eval()
-    with torch.no_grad():
-        model.gp.covar.base_kernel.lengthscale = 0.2 * model.gp.covar.base_kernel.lengthscale
-    same = codega.fit_scale_dof(model, _scaled_tasks(model, [1.0] * 30, seed=3))
-    assert same["scale_dof"] is None or same["scale_dof"] > 50.0  # one scale: (nearly) the Gaussian
-    mixed = codega.fit_scale_dof(model, _scaled_tasks(model, [0.25, 4.0] * 15, seed=4))
-    assert mixed["scale_dof"] is not None and mixed["scale_dof"] < 10.0
-    assert float(model.gp.scale_dof) == mixed["scale_dof"]
-    assert mixed["loglik"] > mixed["loglik_gaussian"]
-    lo, _, hi = mixed["task_scale_quantiles"]
-    assert lo < 0.5 and hi > 2.0
-    # The spread match with the prior in place still brings the held-out z^2 to 1 on average.
-    report = codega.match_spread(model, _scaled_tasks(model, [0.25, 4.0] * 15, seed=5))
-    z2 = report["after"]["z2"]
-    assert np.exp(np.mean(np.log([z2["0"], z2["10"]]))) == pytest.approx(1.0, abs=1e-3)
-    with pytest.raises(ModelError, match="calibration_fraction"):
-        codega.fit_scale_dof(model, [])
-
-
-def test_with_a_scale_prior_support_residuals_rescale_the_spread_but_not_the_mean():
-    """factor (nu + r' K^-1 r) / (nu + S): support residuals 3x the kernel's scale widen every
-    predictive std; 1 at zero shots; nu = inf is the plain GP."""
-    torch.manual_seed(1)
-    gp = RBFGP()
-    zq, zs = torch.randn(7, 3, dtype=torch.float64), torch.randn(10, 3, dtype=torch.float64)
-    r = 3.0 * torch.linalg.cholesky(gp.train_covariance(zs)) @ torch.randn(10, dtype=torch.float64)
-    mean0, var0, f0 = gp.posterior(zq, zs, r)
-    assert float(f0) == 1.0
-    gp.scale_dof.fill_(4.0)
-    mean1, var1, f1 = gp.posterior(zq, zs, r)
-    quad = float(r @ torch.linalg.solve(gp.train_covariance(zs), r))
-    assert float(f1) == pytest.approx((4.0 + quad) / 14.0) and float(f1) > 3.0
-    torch.testing.assert_close(mean1, mean0)
-    torch.testing.assert_close(var1, var0 * f1)
-    _, var_prior, f_prior = gp.posterior(zq, zs[:0], r[:0])
-    assert float(f_prior) == 1.0 and torch.allclose(var_prior, gp.outputscale.expand(7))
-
-
-def test_a_model_saved_before_the_scale_prior_loads_with_it_off(tmp_path):
-    torch.manual_seed(0)
-    model = DeepGP(Architecture(), InputScaling()).eval()
-    model.gp.scale_dof.fill_(3.0)
-    header = save_model(model, "codega", tmp_path / "m", patch={}, training={})
-    assert float(load_model(header).module.gp.scale_dof) == 3.0
-    from safetensors.torch import load_file, save_file
-
-    weights = header.with_suffix(".safetensors")
-    state = load_file(str(weights))
-    del state["gp.scale_dof"]
-    save_file(state, str(weights))
-    old = load_model(header)
-    assert float(old.module.gp.scale_dof) == float("inf")
-    del state["gp.likelihood.noise_covar.raw_noise"]
-    save_file(state, str(weights))
-    with pytest.raises(ModelError, match="missing tensors"):
-        load_model(header)
