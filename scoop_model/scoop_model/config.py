@@ -38,6 +38,7 @@ CHOICES = {
     "kernel_design": ("final", "fold-average"),
     "volume_transform": VOLUME_TRANSFORMS,
     "spread_fit": ("z2", "nlml"),
+    "val_split": ("scoops", "terrains"),
 }
 
 
@@ -78,6 +79,9 @@ class TrainConfig:
     residuals' mean z^2 is 1 on average over 0 and 10 shots (``codega.match_spread``; the
     posterior mean is unchanged), ``nlml`` keeps the marginal fit.
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
+    ``val_split`` (ours): the deep mean's validation share ``val_fraction`` is drawn as scoops
+    (the paper's 10 % of the samples) or as whole terrains (``terrains``: early stopping then
+    measures the fit on terrains it never saw, as deployment meets them).
     ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
     square root of the volume (``features.InputScaling``).
 
@@ -105,6 +109,7 @@ class TrainConfig:
     volume_transform: str = "sqrt"  # measured on the simulator databases: scoop_model README
     calibration_fraction: float = 0.2
     spread_fit: str = CHOICES["spread_fit"][0]
+    val_split: str = CHOICES["val_split"][0]
     progress: bool = True
 
     def __post_init__(self) -> None:

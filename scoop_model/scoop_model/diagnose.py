@@ -9,7 +9,11 @@ On a database (normally the test database) and one model it measures:
   co-movement that grows with similarity;
 - **calibration** at 0/1/3/5/10 shots (the Table I split: up to 80 query scoops, support from
   the rest): mean z^2 of the standardised query residuals z = (v - mean) / std (1 when
-  calibrated) and the fraction of the 5 largest query scoops inside mean +- 2 std;
+  calibrated) and the fraction of the 5 largest query scoops inside mean +- 2 std; the same on
+  the model's own Gaussian target (the square root of the volume for a sqrt model), over all
+  query scoops and the 5 largest (and their mean z); and the reference of each terrain's own
+  volume distribution (the 5 largest of 100 lie high for any distribution: a model covers them
+  only by ranking them high);
 - **rank** of the best B-reaching action (the highest-ranked remaining action whose recorded
   volume reaches B) after k scoops of the Table II trial; null where the trial ended sooner;
 - **deep mean fit**: MSE / MAE / bias of the deep mean (no support) per material;
@@ -331,15 +335,27 @@ def kernel_report(
 def calibration(
     model: LoadedModel, tasks: list[Task], feats: list[torch.Tensor], draws: int, seed: int
 ) -> dict:
-    """Per shot count: mean z^2 of held-out standardised residuals and top-5 coverage at +- 2 std."""
-    z2: dict[int, list[np.ndarray]] = {k: [] for k in CALIBRATION_SHOTS}
-    cover: dict[int, list[np.ndarray]] = {k: [] for k in CALIBRATION_SHOTS}
+    """Per shot count, on held-out query scoops: in m^3 the mean z^2 and the share of the 5
+    largest within +- 2 std (Table I's figures); on the model's own Gaussian target (the
+    square root for a sqrt model) the same z^2 and shares, over every query scoop and over the
+    5 largest, and the 5 largest's mean z. Also ``terrain_marginal``: the share of each
+    terrain's 5 largest scoops within its own volumes' mean +- 2 std, what a predictor that
+    knows the terrain's volume distribution exactly, but not which scoop is which, would score.
+    The 5 largest of 100 are selected for lying high, so that share is far below 95 % for
+    any distribution; a model reaches high top-5 coverage only by ranking them high."""
+    keys = ("z2", "top", "target_z2", "target_all", "target_top", "target_top_z")
+    acc: dict[int, dict[str, list[np.ndarray]]] = {k: {name: [] for name in keys} for k in CALIBRATION_SHOTS}
     pool_size = max(CALIBRATION_SHOTS)
+    marginal = []
     for t, f in zip(tasks, feats, strict=True):
         n = len(t)
         n_query = min(QUERY, n - pool_size)
         if n_query < TOP:
             raise ModelError(f"terrain {t.name} has {n} scoops; calibration needs at least {pool_size + TOP}")
+        sd = float(np.std(t.volume))
+        if sd > 0.0:
+            marginal.append(np.abs(np.sort(t.volume)[-TOP:] - np.mean(t.volume)) <= 2.0 * sd)
+        y = model.module.scaling.to_target(t.volume)
         rng = np.random.default_rng(seed + 104729 * t.terrain_id)
         for _ in range(draws):
             perm = rng.permutation(n)
@@ -347,7 +363,7 @@ def calibration(
             top = np.argsort(t.volume[query])[-TOP:]
             for k in CALIBRATION_SHOTS:
                 s = pool[:k]
-                mean, std = model.predict(
+                args = (
                     f[query],
                     t.depth[query],
                     t.stiffness[query],
@@ -356,16 +372,33 @@ def calibration(
                     t.stiffness[s],
                     t.volume[s],
                 )
+                m_t, v_t = model.predict_target(*args)
+                mean, std = model.module.scaling.from_target(m_t, v_t)
                 z = (t.volume[query] - mean) / np.maximum(std, 1e-12)
-                z2[k].append(z * z)
-                cover[k].append(np.abs(z[top]) <= 2.0)
-    return {
-        str(k): {
-            "mean_z2": float(np.mean(np.concatenate(z2[k]))),
-            "top5_within_2std": float(np.mean(np.concatenate(cover[k]))),
+                zt = (y[query] - m_t) / np.sqrt(np.maximum(v_t, 1e-24))
+                a = acc[k]
+                a["z2"].append(z * z)
+                a["top"].append(np.abs(z[top]) <= 2.0)
+                a["target_z2"].append(zt * zt)
+                a["target_all"].append(np.abs(zt) <= 2.0)
+                a["target_top"].append(np.abs(zt[top]) <= 2.0)
+                a["target_top_z"].append(zt[top])
+    out: dict = {}
+    for k in CALIBRATION_SHOTS:
+        a = {name: float(np.mean(np.concatenate(v))) for name, v in acc[k].items()}
+        out[str(k)] = {
+            "mean_z2": a["z2"],
+            "top5_within_2std": a["top"],
+            "target_mean_z2": a["target_z2"],
+            "target_within_2std": a["target_all"],
+            "target_top5_within_2std": a["target_top"],
+            "target_top5_mean_z": a["target_top_z"],
         }
-        for k in CALIBRATION_SHOTS
+    out["terrain_marginal"] = {
+        "top5_within_2std": float(np.mean(np.concatenate(marginal))) if marginal else None,
+        "terrains": len(marginal),
     }
+    return out
 
 
 def fit_report(
@@ -561,9 +594,23 @@ def text_report(report: dict) -> str:
             lines.append(
                 f"    [{b['from']:.1f}, {b['to']:.1f})  pairs {b['pairs']:7d}  co-movement {_fmt(b['mean_co_movement'], '.3f')}"
             )
-    lines += ["", "Calibration (held-out query scoops)", "  shots  mean z^2  top-5 within +-2 std"]
-    for shots, c in report["calibration"].items():
-        lines.append(f"  {shots:>5}  {c['mean_z2']:8.3f}  {100 * c['top5_within_2std']:5.1f} %")
+    lines += [
+        "",
+        "Calibration (held-out query scoops; m^3, then on the model's Gaussian target)",
+        "  shots  mean z^2  top-5 in 2 std | target z^2  all in 2 std  top-5 in 2 std  top-5 mean z",
+    ]
+    cal = dict(report["calibration"])
+    marginal = cal.pop("terrain_marginal")
+    for shots, c in cal.items():
+        lines.append(
+            f"  {shots:>5}  {c['mean_z2']:8.3f}  {100 * c['top5_within_2std']:12.1f} % | "
+            f"{c['target_mean_z2']:10.3f}  {100 * c['target_within_2std']:10.1f} %  "
+            f"{100 * c['target_top5_within_2std']:12.1f} %  {c['target_top5_mean_z']:12.2f}"
+        )
+    lines.append(
+        f"  each terrain's own volume mean +- 2 std holds {_fmt(marginal['top5_within_2std'], '.1%')} of its 5 largest "
+        f"({marginal['terrains']} terrains): the reference of a predictor that cannot tell scoops apart"
+    )
     lines += [
         "",
         "Deep mean fit (no support)",

@@ -35,21 +35,38 @@ def predict_mean(model: nn.Module, task: Task, batch: int = 512) -> np.ndarray:
     return torch.cat(out).numpy()
 
 
+def validation_rows(
+    sizes: list[int], cfg: TrainConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """(validation rows, training rows) of tasks of ``sizes`` stacked in order (``concat``):
+    a random ``cfg.val_fraction`` of the rows (``val_split`` ``scoops``), or every row of a
+    random ``cfg.val_fraction`` of the tasks, at least one and never all (``terrains``)."""
+    n = int(sum(sizes))
+    if cfg.val_split == "terrains" and len(sizes) > 1:
+        n_tasks = min(len(sizes) - 1, max(1, round(cfg.val_fraction * len(sizes))))
+        held = np.zeros(len(sizes), dtype=bool)
+        held[rng.permutation(len(sizes))[:n_tasks]] = True
+        rows = np.repeat(held, sizes)
+        val_idx, tr_idx = np.flatnonzero(rows), np.flatnonzero(~rows)
+        return val_idx, tr_idx[rng.permutation(len(tr_idx))]
+    perm = rng.permutation(n)
+    n_val = max(1, round(cfg.val_fraction * n))
+    return perm[:n_val], perm[n_val:]
+
+
 def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = "mean") -> dict:
     """Train ``model.extractor`` and ``model.mean_head`` by MSE on all samples of ``tasks``.
 
-    10 % of the samples (cfg.val_fraction) are held out; training stops when the validation
-    MSE has not improved for cfg.patience_mean epochs and the best weights are restored.
+    10 % of the samples (cfg.val_fraction) are held out, drawn as scoops or as whole terrains
+    (cfg.val_split, ``validation_rows``); training stops when the validation MSE has not
+    improved for cfg.patience_mean epochs and the best weights are restored.
     Augmentation: vertical flip, hue jitter, depth noise. Returns the history and the best
     validation MSE (normalised units).
     """
     gen = torch.Generator().manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     patches, depth, stiff, vol = concat(tasks)
-    n = len(vol)
-    perm = rng.permutation(n)
-    n_val = max(1, round(cfg.val_fraction * n))
-    val_idx, tr_idx = perm[:n_val], perm[n_val:]
+    val_idx, tr_idx = validation_rows([len(t) for t in tasks], cfg, rng)
     x = torch.as_tensor(patches)
     a = action_inputs(torch.as_tensor(depth), torch.as_tensor(stiff), model.scaling)
     y = normalise_volume(vol, model.scaling)

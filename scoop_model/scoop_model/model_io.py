@@ -157,9 +157,27 @@ class LoadedModel:
         With ``index_q`` (N,), features_q holds (P, F) distinct patches' features and query i
         uses row index_q[i] (the CNN-once-per-patch path).
         """
+        mean, var = self.predict_target(
+            features_q, depth_q, stiffness_q, features_s, depth_s, stiffness_s, volume_s, index_q
+        )
+        return self.module.scaling.from_target(mean, var)
+
+    def predict_target(
+        self,
+        features_q: torch.Tensor,
+        depth_q: np.ndarray,
+        stiffness_q: np.ndarray,
+        features_s: torch.Tensor,
+        depth_s: np.ndarray,
+        stiffness_s: np.ndarray,
+        volume_s: np.ndarray,
+        index_q: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The model's own Gaussian N(mean, var) on the standardised target (``InputScaling``:
+        the square root of the volume for a sqrt-target model), (N,) float64 each; arguments as
+        ``predict``, whose m^3 figures are this Gaussian's moments."""
         idx = None if index_q is None else torch.as_tensor(np.asarray(index_q), dtype=torch.long)
-        sc = self.module.scaling
-        y_s = torch.as_tensor(sc.to_target(volume_s))
+        y_s = torch.as_tensor(self.module.scaling.to_target(volume_s))
         with torch.inference_mode():
             mean, var = self.module.predict(
                 features_q,
@@ -169,4 +187,4 @@ class LoadedModel:
                 y_s,
                 idx,
             )
-        return sc.from_target(mean.numpy(), var.numpy())
+        return mean.numpy().astype(np.float64), var.numpy().astype(np.float64)

@@ -44,6 +44,11 @@ HYPER_PARAMETERS = {
     "patience": (int, "early-stopping patience in epochs of the kernel, DKMT and CNP (paper 5)"),
     "patience_mean": (int, "early-stopping patience in epochs of every deep-mean fit (paper 5)"),
     "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
+    "val_split": (
+        str,
+        "how the deep mean's validation share is drawn: 'scoops' (the paper's random samples) or "
+        "'terrains' (whole terrains, at least one: the fit on terrains it never saw)",
+    ),
     "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
     "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
     "max_epochs_cnp": (int, "epoch cap of the CNP"),

@@ -55,3 +55,22 @@ def test_scoop_train_refuses_a_patch_spec_that_is_not_json(tmp_path, capsys) -> 
     argv = ["--method", "mean", "--data", str(tmp_path), "--out", str(tmp_path / "m")]
     assert train.main([*argv, "--patch-spec", "{size: 3", "--no-progress"]) == 2
     assert "--patch-spec must be a JSON object" in capsys.readouterr().err
+
+
+def test_the_deep_means_validation_is_drawn_as_scoops_or_as_whole_terrains() -> None:
+    import numpy as np
+
+    from scoop_model.mean_fit import validation_rows
+
+    sizes = [100] * 20
+    val, tr = validation_rows(sizes, TrainConfig(seed=3), np.random.default_rng(3))
+    perm = np.random.default_rng(3).permutation(2000)  # the paper's split, as it always was drawn
+    assert np.array_equal(val, perm[:200]) and np.array_equal(tr, perm[200:])
+    val, tr = validation_rows(sizes, TrainConfig(val_split="terrains"), np.random.default_rng(0))
+    held = set(val // 100)
+    assert len(held) == 2 and len(val) == 200  # 10 % of 20 terrains, each with all its rows
+    assert not held & set(tr // 100) and len(tr) == 1800
+    one, _ = validation_rows([50, 60], TrainConfig(val_split="terrains"), np.random.default_rng(0))
+    assert len(one) in (50, 60)  # at least one terrain, never all
+    with pytest.raises(ModelError, match=r"val_split must be one of scoops \| terrains"):
+        TrainConfig(val_split="rows")

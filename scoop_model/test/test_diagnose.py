@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import types
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from scoop_model import diagnose, evaluate, synthetic, train
 from scoop_model.config import TrainConfig
 from scoop_model.dataset import file_metadata, load_tasks, spec_to_json, write_table
+from scoop_model.features import InputScaling
 from scoop_model.model_io import load_model, save_model
 from scoop_model.terrain_plans import TerrainPlan
 
@@ -139,6 +141,8 @@ def test_report_on_a_synthetic_database_where_residuals_follow_the_material(
     for k in diagnose.CALIBRATION_SHOTS:
         c = report["calibration"][str(k)]
         assert c["mean_z2"] > 0 and 0 <= c["top5_within_2std"] <= 1
+        assert c["target_mean_z2"] > 0 and 0 <= c["target_top5_within_2std"] <= c["target_within_2std"] + 0.5
+    assert "each terrain's own volume mean +- 2 std holds" in printed
     fit = report["deep_mean_fit"]
     assert fit["all"]["scoops"] == sum(len(t) for t in tasks)
     assert {"Rock", "Slate", "Cardboard Sheet"} <= set(fit)
@@ -203,3 +207,42 @@ def test_residuals_of_a_sqrt_target_model_are_in_units_of_the_volume_std():
     assert diagnose.residual_scale(sqrt_model, tasks) == pytest.approx(np.std([0.0, 2e-5, 4e-5, 6e-5]))
     plain = SimpleNamespace(module=SimpleNamespace(scaling=InputScaling(volume_mean=1e-5, volume_std=3e-5)))
     assert diagnose.residual_scale(plain, tasks) == pytest.approx(3e-5)
+
+
+class _Terrain:
+    """The fields of a Task that calibration reads."""
+
+    def __init__(self, volume: np.ndarray) -> None:
+        self.name, self.terrain_id, self.volume = "t", 0, volume
+        self.depth, self.stiffness = np.full(len(volume), 0.05), np.zeros(len(volume), dtype=int)
+
+    def __len__(self) -> int:
+        return len(self.volume)
+
+
+class _Exact:
+    """Predicts each query scoop's own standardised target (features = row numbers), tiny variance."""
+
+    def __init__(self, terrain: _Terrain) -> None:
+        self.module = types.SimpleNamespace(scaling=InputScaling(volume_transform="sqrt", volume_std=1e-2))
+        self.terrain = terrain
+
+    def predict_target(self, f_q, *_):
+        rows = np.asarray(f_q).astype(int)
+        return self.module.scaling.to_target(self.terrain.volume[rows]), np.full(len(rows), 1e-6)
+
+
+def test_calibration_on_the_target_agrees_with_the_m3_figures_and_the_marginal_reference():
+    """A model that knows each scoop: target z^2 ~0, every scoop within 2 std, in m^3 too (the
+    same Gaussian's moments). The terrain-marginal reference: 5 stones among 95 near-empty
+    scoops lie 4.4 std above the terrain's mean, none within 2 std."""
+    volume = np.concatenate([np.full(95, 1e-6), np.full(5, 3e-4)]) * np.random.default_rng(0).uniform(
+        0.9, 1.1, 100
+    )
+    terrain = _Terrain(volume)
+    out = diagnose.calibration(_Exact(terrain), [terrain], [np.arange(100.0)], draws=2, seed=0)
+    for k in diagnose.CALIBRATION_SHOTS:
+        c = out[str(k)]
+        assert c["target_mean_z2"] < 1e-3 and c["target_within_2std"] == 1.0
+        assert c["target_top5_within_2std"] == 1.0 and c["top5_within_2std"] == 1.0
+    assert out["terrain_marginal"] == {"top5_within_2std": 0.0, "terrains": 1}
