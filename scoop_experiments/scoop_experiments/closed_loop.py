@@ -65,6 +65,7 @@ from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 from scoop_planner.action_grid import deployment_grid
 from scoop_planner.decision import POLICIES
 from scoop_planner.mission import Mission, validate_goal
+from scoop_sim import numeric_profile
 from scoop_sim.sim import ScoopSim
 
 PAPER_TABLE_III = {  # physical deployment, 15 terrains x 3 trials, budget 20
@@ -503,6 +504,9 @@ def main(argv: list[str] | None = None) -> int:
         f"scoop_closed_loop: {len(specs)} terrains x {args.trials} trials x {len(args.policies)} policies ({cluster.describe()})",
         flush=True,
     )
+    warning = numeric_profile.warning_text()
+    if warning:
+        print(f"scoop_closed_loop: warning: {warning}", file=sys.stderr, flush=True)
     tasks, follow = closed_loop_tasks(specs, args)
     try:
         report = run_tasks(
@@ -539,6 +543,7 @@ def main(argv: list[str] | None = None) -> int:
         "left_out_not_scoopable": left_out,
         "trials": [asdict(t) for t in trials],
         "wall_s": time.perf_counter() - t_all,
+        "numeric_profile": numeric_profile.profile(),
     }
     out.with_suffix(".json").write_text(json.dumps(payload, indent=1))
     text = markdown(summary, args, len(specs), trials)

@@ -44,6 +44,7 @@ from scoop_model.dataset import file_metadata, make_row, write_table
 from scoop_model.terrain_plans import TerrainPlan, held_out_plans, offline_plans
 from scoop_perception.tray_geometry import tray_to_pixel
 from scoop_planner.scoop_motion import InvalidScoopActionError, execute_action
+from scoop_sim import numeric_profile
 from scoop_sim.errors import InvalidActionError, UnreachableError
 from scoop_sim.materials import MATERIAL_NAMES, NOVEL_MATERIALS, TRAINING_MATERIALS
 from scoop_sim.sim import ScoopSim
@@ -292,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
         f"({cluster.describe()})",
         flush=True,
     )
+    warning = numeric_profile.warning_text()
+    if warning:
+        print(f"scoop_collect: warning: {warning}", file=sys.stderr, flush=True)
     try:
         report = run_tasks(
             tasks,
@@ -312,7 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{cluster.describe()}) -> {out}"
     )
     whole, per_terrain = database_digest(out)
-    (out / "digest.json").write_text(json.dumps({"digest": whole, "terrains": per_terrain}, indent=1) + "\n")
+    record = {"digest": whole, "terrains": per_terrain, "numeric_profile": numeric_profile.profile()}
+    (out / "digest.json").write_text(json.dumps(record, indent=1) + "\n")
     print(f"scoop_collect: digest {whole} over {len(per_terrain)} terrain files ({out / 'digest.json'})")
     return 0 if report.ok else 1
 

@@ -51,6 +51,8 @@ from typing import Any, Protocol
 
 from tqdm import tqdm
 
+from scoop_sim.numeric_profile import REFERENCE_ENV
+
 DEFAULT_WORKERS = max(1, (os.cpu_count() or 2) - 1)
 TASK_RETRIES = 2  # Ray's re-runs of an actor task whose process died
 RESUBMITS = 6  # then this layer's own submissions of it again, RESUBMIT_BACKOFF_S apart
@@ -66,6 +68,7 @@ FORWARDED_ENV = (
     "MUJOCO_GL",
     "PYOPENGL_PLATFORM",
     "SCOOP_CLOSED_LOOP_THREADS",
+    *REFERENCE_ENV,  # the numeric profile (scoop_sim.numeric_profile): outcomes equal on every host
 )
 
 

@@ -1,6 +1,7 @@
 """Outcomes follow from the terrain's state: no per-scoop dice, nothing shared across scoops.
 
-- the same terrain seed and actions give bit-identical volumes and terrains in another process;
+- the same terrain seed and actions give bit-identical volumes and terrains in another process,
+  and under the reference numeric profile the very outcomes recorded on another host;
 - an action's outcome does not change when a scoop elsewhere came first;
 - a Rock scoop holds exactly the stones its bowl met, stones that lay visible where they are
   painted in the image and raised in the height field;
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import platform
 import subprocess
 import sys
 
@@ -18,7 +21,7 @@ import numpy as np
 import pytest
 
 from scoop_planner.scoop_motion import execute_action
-from scoop_sim import bowl
+from scoop_sim import bowl, numeric_profile
 from scoop_sim.grains import bulk_volume
 from scoop_sim.materials import MATERIALS
 from scoop_sim.terrain import Terrain, TerrainSpec
@@ -62,6 +65,48 @@ def test_another_process_gives_bit_identical_volumes_and_terrain(sim):
     there = json.loads(out.stdout.strip().splitlines()[-1])
     assert there == here
     assert any(float.fromhex(v) > 1e-6 for v in here[0])  # something was scooped
+
+
+# The outcomes of ACTIONS after reset(7, spec) under the reference numeric profile
+# (scoop_sim.numeric_profile), recorded on an AVX-512 host with it in effect: volumes (hex) and
+# the height map's SHA-256. Without the profile that host gets other last bits in both.
+REFERENCE_OUTCOMES = {
+    "gravel-paper": (
+        ["0x1.a121767c23b3cp-13", "0x1.d011676a35eafp-16", "0x0.0p+0"],
+        "e6e51095b2500daa1f762d510d6a81eb0d96f62236e950dff150c5811161867a",
+    ),
+    "rock": (
+        ["0x0.0p+0", "0x0.0p+0", "0x0.0p+0"],
+        "38e08650d5131e0ca44d92e2767bf4af7ac38952dc7b1924ae9f103b66563e23",
+    ),
+}
+
+
+def _host_runs_the_reference_profile() -> bool:
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return platform.machine() == "x86_64" and bool(__cpu_features__.get("X86_V3"))
+
+
+@pytest.mark.skipif(
+    not _host_runs_the_reference_profile(),
+    reason="the reference numeric profile needs an x86-64 host with AVX2",
+)
+@pytest.mark.parametrize(
+    "name, spec", [("gravel-paper", PARTITION), ("rock", ROCK)], ids=["gravel-paper", "rock"]
+)
+def test_the_reference_profile_gives_the_recorded_outcomes_on_this_host(name, spec):
+    env = {**os.environ, **numeric_profile.REFERENCE_ENV}
+    out = subprocess.run(
+        [sys.executable, "-c", _SCRIPT, json.dumps(spec), json.dumps(ACTIONS)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        env=env,
+    )
+    vols, height = json.loads(out.stdout.strip().splitlines()[-1])
+    assert (vols, height) == tuple(REFERENCE_OUTCOMES[name])
 
 
 @pytest.mark.parametrize("spec", [PARTITION, ROCK], ids=["gravel-paper", "rock"])
