@@ -85,6 +85,13 @@ class Graph:
         """Wait until a node exits by itself; returns its exit code."""
         return self.supervisor.processes[name].popen.wait(timeout=timeout)
 
+    def interrupt(self, name: str, timeout: float) -> tuple[int, float]:
+        """Send one node SIGINT (Ctrl-C) and wait for it to exit: (exit code, s it took)."""
+        t0 = time.monotonic()
+        self.supervisor.signal_node(name, signal.SIGINT)
+        code = self.wait_exit(name, timeout=timeout)
+        return code, time.monotonic() - t0
+
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         """Send a signal to one node (default: kill it, as a crash would) and wait for it to end."""
         self.supervisor.signal_node(name, sig)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pathlib
-import signal
 import threading
 import time
 
@@ -332,8 +331,5 @@ def test_a_capture_waiting_for_a_camera_ends_when_the_node_is_stopped(graph, ros
     future = capture.call_async(CaptureObservation.Request(timeout=60.0))
     time.sleep(2.0)  # the request reached the node and waits there
     assert not future.done(), "the capture answered without a camera"
-    t0 = time.monotonic()
-    running.supervisor.signal_node("scoop_capture", signal.SIGINT)
-    code = running.wait_exit("scoop_capture", timeout=30.0)
-    took = time.monotonic() - t0
+    code, took = running.interrupt("scoop_capture", timeout=30.0)
     assert code == 0 and took < 3.0, (code, took, running.output("scoop_capture")[-2000:])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import signal
 import time
 
 import numpy as np
@@ -84,10 +83,7 @@ def test_sigint_ends_a_long_plan_first_search_at_once(planner, ros_node) -> None
     future = client.call_async(req)
     time.sleep(2.0)  # the request reached the node, which screens
     assert not future.done(), "the whole list was screened already"
-    t0 = time.monotonic()
-    g.supervisor.signal_node("scoop_trajectory", signal.SIGINT)
-    code = g.wait_exit("scoop_trajectory", timeout=60.0)
-    took = time.monotonic() - t0
+    code, took = g.interrupt("scoop_trajectory", timeout=60.0)
     assert code == 0 and took < 3.0, (code, took, g.output("scoop_trajectory")[-2000:])
 
 
