@@ -20,11 +20,13 @@ if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ "${ROS_AUTOMATIC_DISCOVERY_
   export FASTRTPS_DEFAULT_PROFILES_FILE="$_scoop_root/scoop_bringup/config/fastdds_loopback.xml"
   export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 fi
-# The numeric profile under which simulated outcomes are bit-identical on every x86-64 host
-# with AVX2 (scoop_sim/scoop_sim/numeric_profile.py, REFERENCE_ENV; a value already set, even
-# empty, is kept): numpy's loops capped at X86_V3, OpenBLAS's Haswell kernels.
+# The numeric profile under which simulated outcomes and trained models are bit-identical on
+# every x86-64 host with AVX2 (scoop_sim/scoop_sim/numeric_profile.py, REFERENCE_ENV; a value
+# already set, even empty, is kept): numpy's loops capped at X86_V3, OpenBLAS's Haswell
+# kernels, torch's oneDNN capped at AVX2.
 export NPY_DISABLE_CPU_FEATURES="${NPY_DISABLE_CPU_FEATURES-X86_V4 AVX512_ICL AVX512_SPR}"
 export OPENBLAS_CORETYPE="${OPENBLAS_CORETYPE-Haswell}"
+export ONEDNN_MAX_CPU_ISA="${ONEDNN_MAX_CPU_ISA-AVX2}"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 if [ -f "$_scoop_root/install/setup.bash" ]; then
