@@ -45,9 +45,10 @@ from scoop_model.terrain_plans import TerrainPlan, held_out_plans, offline_plans
 from scoop_perception.tray_geometry import tray_to_pixel
 from scoop_planner.scoop_motion import InvalidScoopActionError, execute_action
 from scoop_sim import numeric_profile
-from scoop_sim.errors import InvalidActionError, UnreachableError
+from scoop_sim.errors import InvalidActionError, InvalidSoilParamsError, UnreachableError
 from scoop_sim.materials import MATERIAL_NAMES, NOVEL_MATERIALS, TRAINING_MATERIALS
 from scoop_sim.sim import ScoopSim
+from scoop_sim.soil_params import SOIL_PARAMS
 
 X_RANGE = (-0.35, 0.35)  # m, scoop starts kept clear of the tray walls
 Y_RANGE = (-0.20, 0.20)
@@ -153,8 +154,9 @@ class CollectRunner:
     """One simulator (its MuJoCo model and renderer, ``width`` x ``height`` px), kept for every
     terrain a worker collects."""
 
-    def __init__(self, width: int, height: int) -> None:
-        self.sim = ScoopSim(width=width, height=height, seed=0)
+    def __init__(self, width: int, height: int, soil: dict[str, str] | None = None) -> None:
+        params = SOIL_PARAMS.with_overrides(soil or {})
+        self.sim = ScoopSim(width=width, height=height, seed=0, soil_params=params)
 
     def run(self, job: TerrainJob, tmp: Path) -> int:
         """Collect one terrain into the Parquet file ``tmp``; returns its number of scoops."""
@@ -254,12 +256,37 @@ def parser() -> argparse.ArgumentParser:
         ap.add_argument(
             f"--{name}", type=int_in(lo, hi), default={"width": 640, "height": 480}[name], help="px"
         )
+    ap.add_argument(
+        "--soil",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a soil model constant other than the calibrated one (scoop_sim.soil_params.SoilParams), "
+        "e.g. grain_entry=centre; repeatable; recorded in OUT/plan.json",
+    )
     return ap
+
+
+def soil_overrides(items: list[str]) -> dict[str, str]:
+    """NAME -> VALUE of ``--soil NAME=VALUE`` items, checked against SoilParams (raises
+    InvalidSoilParamsError naming the valid fields or values; ValueError for an item without =)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--soil wants NAME=VALUE, got {item!r}")
+        out[name.strip()] = value.strip()
+    SOIL_PARAMS.with_overrides(out)  # raises on an unknown name or a bad value
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = parser()
     args = ap.parse_args(argv)
+    try:
+        soil = soil_overrides(args.soil)
+    except (InvalidSoilParamsError, ValueError) as exc:
+        ap.error(f"argument --soil: {exc}")
     plans = plans_for(args.db, args.seed)
     if args.terrains is not None:
         outside = [i for i in args.terrains if i >= len(plans)]
@@ -280,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
                 "db": args.db,
                 "seed": args.seed,
                 "scoops": args.scoops,
+                "soil": soil,
                 "command": "scoop_collect " + " ".join(argv or sys.argv[1:]),
                 "terrains": [p.__dict__ for p in plans_for(args.db, args.seed)],
             },
@@ -299,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = run_tasks(
             tasks,
-            RunnerSpec(CollectRunner, (args.width, args.height)),
+            RunnerSpec(CollectRunner, (args.width, args.height, soil)),
             cluster,
             done=terrain_done,
             unit="scoop",

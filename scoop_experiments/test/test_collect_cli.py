@@ -23,6 +23,10 @@ from scoop_experiments.collect import main, parser
         ["--workers", "0"],
         ["--workers", "-1"],
         ["--seed", "-1"],
+        ["--soil", "grain_entry=sideways"],
+        ["--soil", "no_such_constant=1"],
+        ["--soil", "capture_efficiency=abc"],
+        ["--soil", "grain_entry"],
     ],
 )
 def test_bad_values_exit_2_and_write_nothing(flags, tmp_path, capsys):
@@ -99,3 +103,12 @@ def test_the_digest_follows_the_rows_not_the_file_layout(tmp_path):
         rows[:4] + rows[4:], tmp_path / "d" / "terrain_0003.parquet", file_metadata(2 * np.eye(3), np.eye(4))
     )
     assert collect.database_digest(tmp_path / "d")[0] != collect.database_digest(tmp_path / "c")[0]
+
+
+def test_a_soil_constant_reaches_the_simulator_and_the_plan_record(tmp_path):
+    runner = collect.CollectRunner(
+        64, 48, collect.soil_overrides(["grain_entry=centre", "capture_efficiency=0.5"])
+    )
+    assert runner.sim.soil_params.grain_entry == "centre"
+    assert runner.sim.soil_params.capture_efficiency == 0.5
+    assert collect.CollectRunner(64, 48).sim.soil_params.grain_entry == "clear"  # the calibrated default

@@ -28,3 +28,7 @@ class InvalidActionError(SimError, ValueError):
 
 class UnreachableError(SimError, RuntimeError):
     """The arm cannot reach the requested tool pose (inverse kinematics did not converge)."""
+
+
+class InvalidSoilParamsError(SimError, ValueError):
+    """A soil model constant that is unknown, of the wrong type or not one of its valid values."""

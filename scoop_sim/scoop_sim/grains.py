@@ -10,7 +10,8 @@ footprint and are painted in the image where they lie, so the camera sees where 
 
 A scoop takes the grains whose centres lie in the soil its bowl sweeps (``in_segments``); of
 those, a grain enters the bowl only if it lies within the central band of the opening that the
-inflow reaches and fits between the side walls (``enters``); the others are shoved aside by the
+inflow reaches and gets past the side walls (``enters``: it fits between them, or, by the
+``centre`` rule, its centre lies inside the opening); the others are shoved aside by the
 blade (``push_aside``). What the bowl keeps is counted in those whole grains (soil.py, the end
 of a scoop). Grains whose support was dug away settle onto the new surface (``settle``).
 
@@ -36,6 +37,7 @@ _GRAIN_MAX = np.array([MATERIALS[n].grain_size_max for n in MATERIAL_NAMES])
 # (N_MAT,) bool, materials counted in grains (not a sheet: one piece larger than the scoop)
 COARSE = (_GRAIN_MIN >= MIN_GRAIN) & np.array([MATERIALS[n].scoopable for n in MATERIAL_NAMES])
 _TAN_REPOSE = np.array([math.tan(MATERIALS[n].repose_angle) for n in MATERIAL_NAMES])
+GRAIN_ENTRY_RULES: tuple[str, ...] = ("clear", "centre")  # how a grain gets past the side walls (enters)
 
 
 def bulk_volume(d: np.ndarray | float) -> np.ndarray | float:
@@ -172,17 +174,34 @@ class Grains:
         inside = hit & (z >= z_lo[seg] - 1e-9) & (z <= z_hi[seg])
         return candidates[inside]
 
-    def enters(self, idx: np.ndarray, lateral: np.ndarray, inflow: np.ndarray, width: float) -> np.ndarray:
+    def enters(
+        self, idx: np.ndarray, lateral: np.ndarray, inflow: np.ndarray, width: float, rule: str = "clear"
+    ) -> np.ndarray:
         """Which of the grains `idx` enter the bowl (bool (K,)).
 
         lateral: (K,) m, each grain's offset from the opening's centre line; inflow: (K,) the
         share of the swept soil that climbs into the bowl for each grain's material. A grain
         enters if it overlaps the central band of half-width inflow * width / 2 that flows into
-        the bowl (its centre within d / 2 of the band) and fits between the side walls
-        (|lateral| <= (width - d) / 2).
+        the bowl (its centre within d / 2 of the band) and gets past the side walls, by `rule`
+        (GRAIN_ENTRY_RULES; SoilParams.grain_entry):
+
+        - ``clear``: it fits between the walls where it lies (|lateral| <= (width - d) / 2); a
+          grain the wall's edge meets is shoved aside;
+        - ``centre``: it is narrower than the opening (d < width) and its centre lies within it
+          (|lateral| <= width / 2): the wall's leading edge meets a grain it straddles on its
+          outer part and turns it inward, into the bowl; one whose centre lies outside is
+          turned outward. Under ``clear`` a 7 cm stone enters the 8 cm bowl only within 5 mm of
+          the centre line (6 of the 100 Single Rock scoops of the test database held anything;
+          19 under ``centre``).
         """
         d = self.d[idx]
-        band = np.minimum(inflow * width / 2.0 + d / 2.0, (width - d) / 2.0)
+        reach = inflow * width / 2.0 + d / 2.0
+        if rule == "clear":
+            band = np.minimum(reach, (width - d) / 2.0)
+        elif rule == "centre":
+            band = np.where(d < width, np.minimum(reach, width / 2.0), -1.0)
+        else:
+            raise ValueError(f"unknown grain entry rule {rule!r}; valid: {', '.join(GRAIN_ENTRY_RULES)}")
         return np.abs(lateral) <= band
 
     # ------------------------------------------------------------------ changes

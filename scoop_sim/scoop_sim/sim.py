@@ -37,6 +37,7 @@ from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
 from scoop_sim.robot import JOINT_NAMES
 from scoop_sim.scene import TIMESTEP, build_model
 from scoop_sim.soil import ScoopEvent, SoilModel
+from scoop_sim.soil_params import SOIL_PARAMS, SoilParams
 from scoop_sim.terrain import MAX_ELEVATION, Terrain, TerrainInfo, TerrainSpec, random_spec, terrain_id
 from scoop_sim.trajectory import PHASE_LIFT, PoseTrajectory, _Builder, from_waypoints
 
@@ -83,7 +84,9 @@ class ScoopSim:
         timestep: float = TIMESTEP,
         spec: TerrainSpec | dict | None = None,
         max_force: float | None = CELL.default_max_force,
+        soil_params: SoilParams = SOIL_PARAMS,
     ) -> None:
+        self.soil_params = soil_params
         if max_force is not None and not max_force > 0.0:
             raise InvalidSpecError(f"max_force must be > 0 N or None (no limit), got {max_force}")
         self.max_force = max_force
@@ -122,7 +125,7 @@ class ScoopSim:
         elif not isinstance(spec, TerrainSpec):
             raise InvalidSpecError(f"spec must be a TerrainSpec, a dict or None, got {type(spec).__name__}")
         self.terrain.generate(spec, seed)
-        self.soil = SoilModel(self.terrain)
+        self.soil = SoilModel(self.terrain, self.soil_params)
         tex_shape = (int(self.model.tex_height[self._tex]), int(self.model.tex_width[self._tex]))
         self._painter = TerrainPainter(self.terrain, tex_shape, seed)
         self._paint_version = -1

@@ -473,7 +473,7 @@ class SoilModel:
         if met.size == 0:
             return
         lateral = (-M[1, 0] * (g.x[met] - p[0]) + M[0, 0] * (g.y[met] - p[1])) / det
-        inside = g.enters(met, lateral, inflow[g.mat[met]], bowl.W)
+        inside = g.enters(met, lateral, inflow[g.mat[met]], bowl.W, self.params.grain_entry)
         g.take(met[inside])
         self.state.entered.append(met[inside])
         self.state.grain_drop = (p[:2].copy(), heading.copy())

@@ -12,7 +12,9 @@ the databases and the paper's tables were made with.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
+
+from scoop_sim.errors import InvalidSoilParamsError
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,11 @@ class SoilParams:
     grain_drop_clearance: float = 0.01
     # share of a grain's bulk volume that must be in the load for the last grain to count
     grain_keep_fraction: float = 0.5
+    # how a grain the blade meets gets past the side walls (grains.GRAIN_ENTRY_RULES): "clear"
+    # (it must fit between them where it lies; the calibrated model the databases were made
+    # with) or "centre" (a wall's leading edge turns a grain it straddles toward the side its
+    # centre is on); see Grains.enters
+    grain_entry: str = "clear"
 
     # ------------------------------------------------------------------ interlocking (jamming)
     # m ahead of the tip along the drag direction: first and last point, and number of points,
@@ -160,6 +167,36 @@ class SoilParams:
     # 5 mm grid, so the slopes around the hole settle too), and the relaxation sweeps they get
     settle_margin: int = 12
     settle_iterations: int = 60
+
+    def __post_init__(self) -> None:
+        from scoop_sim.grains import GRAIN_ENTRY_RULES
+
+        if self.grain_entry not in GRAIN_ENTRY_RULES:
+            raise InvalidSoilParamsError(
+                f"grain_entry must be one of {', '.join(GRAIN_ENTRY_RULES)}; got {self.grain_entry!r}"
+            )
+
+    def with_overrides(self, overrides: dict[str, str]) -> SoilParams:
+        """A copy with the fields named in `overrides` set from their text (NAME -> VALUE, each
+        parsed as the field's type); raises InvalidSoilParamsError naming the valid fields."""
+        kinds = {f.name: f.type for f in fields(self)}
+        values = {}
+        for name, text in overrides.items():
+            if name not in kinds:
+                raise InvalidSoilParamsError(f"unknown soil parameter {name!r}; valid: {', '.join(kinds)}")
+            kind = kinds[name]
+            try:
+                if kind in ("float", float):
+                    values[name] = float(text)
+                elif kind in ("int", int):
+                    values[name] = int(text)
+                elif kind in ("str", str):
+                    values[name] = str(text)
+                else:
+                    raise InvalidSoilParamsError(f"soil parameter {name!r} ({kind}) cannot be set from text")
+            except ValueError as exc:
+                raise InvalidSoilParamsError(f"soil parameter {name!r} wants a {kind}; got {text!r}") from exc
+        return replace(self, **values)
 
 
 SOIL_PARAMS = SoilParams()  # the calibrated model

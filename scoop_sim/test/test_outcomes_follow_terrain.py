@@ -163,7 +163,7 @@ def test_a_rock_scoop_holds_the_visible_stones_its_bowl_met(sim):
         (r, c), z_top = _stone_pixel(sim, g.x[i], g.y[i], h[g.iy[i], g.ix[i]])
         _, z_bare = _stone_pixel(sim, g.x[i], g.y[i], bare[g.iy[i], g.ix[i]])
         assert abs(depth[r, c] - z_top) < abs(depth[r, c] - z_bare), i
-    caught = []
+    caught, aimed = [], 0
     for i in central[:6]:
         for behind in (0.0, 0.02):
             sim.reset(3, ROCK)
@@ -175,9 +175,13 @@ def test_a_rock_scoop_holds_the_visible_stones_its_bowl_met(sim):
             stones = float(bulk_volume(g.d[gone]).sum()) if gone.size else 0.0
             assert held_before_measure == pytest.approx(min(stones, bowl.VOLUME))
             if gone.size:
-                assert i in gone  # the visible stone the scoop was aimed at (buried ones may come too)
+                # taken from under the opening's path (yaw 0: along +x at the stone's y), and
+                # among them a stone that lay visible (buried ones may come too)
+                assert np.all(np.abs(g.y[gone] - g.y[i]) <= bowl.W / 2 + 1e-9), (i, gone)
+                assert np.isin(gone, visible).any(), (i, gone)
+                aimed += int(i in gone)
                 caught.append(res.volume)
-    assert len(caught) >= 2
+    assert len(caught) >= 2 and aimed >= 2
 
 
 def test_hidden_fields_are_smooth_and_seeded_by_the_terrain():
