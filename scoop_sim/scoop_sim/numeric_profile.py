@@ -14,8 +14,8 @@ arithmetic by the host's CPU when they load:
 - torch's oneDNN (the CNN's convolutions) uses AVX-512 kernels where the CPU has them.
 
 Measured on an AVX-512 host (2026-12-24): six scoops on one terrain already differed in the
-last bits with and without AVX-512, and the paper-size test database's 16 terrains all got
-other digests than on the AVX2 host that recorded them; with numpy capped at X86_V3 and
+last bits with and without AVX-512, and 15 of the paper-size test database's 16 terrains got
+other digests than on the AVX2 host that recorded them (all but Single Cardboard Sheet); with numpy capped at X86_V3 and
 OpenBLAS's Haswell kernels, terrain 1000 reproduced the AVX2 host's digest exactly, and
 OpenBLAS's generic (Prescott) kernels changed it again. Training: tools/tables_at_commit.sh
 eed1304 (four methods on seeded synthetic databases) printed the AVX2 host's hash
@@ -34,7 +34,7 @@ from __future__ import annotations
 import os
 import platform
 
-# The environment of the reference profile (read by numpy and OpenBLAS when they load).
+# The environment of the reference profile (read by numpy, OpenBLAS and oneDNN when they load).
 REFERENCE_ENV: dict[str, str] = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
     "OPENBLAS_CORETYPE": "Haswell",

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, fields, replace
 
 from scoop_sim.errors import InvalidSoilParamsError
+from scoop_sim.grains import GRAIN_ENTRY_RULES
 
 
 @dataclass(frozen=True)
@@ -169,8 +170,6 @@ class SoilParams:
     settle_iterations: int = 60
 
     def __post_init__(self) -> None:
-        from scoop_sim.grains import GRAIN_ENTRY_RULES
-
         if self.grain_entry not in GRAIN_ENTRY_RULES:
             raise InvalidSoilParamsError(
                 f"grain_entry must be one of {', '.join(GRAIN_ENTRY_RULES)}; got {self.grain_entry!r}"

@@ -53,16 +53,22 @@ def _run_here(sim) -> list:
     return [vols, hashlib.sha256(sim.height_map().tobytes()).hexdigest()]
 
 
-def test_another_process_gives_bit_identical_volumes_and_terrain(sim):
-    here = _run_here(sim)
+def _run_in_another_process(spec: dict, env: dict[str, str] | None = None) -> list:
+    """[volumes (hex), height map SHA-256] of ACTIONS after reset(7, spec) in a new Python."""
     out = subprocess.run(
-        [sys.executable, "-c", _SCRIPT, json.dumps(PARTITION), json.dumps(ACTIONS)],
+        [sys.executable, "-c", _SCRIPT, json.dumps(spec), json.dumps(ACTIONS)],
         capture_output=True,
         text=True,
         timeout=300,
         check=True,
+        env=env,
     )
-    there = json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_another_process_gives_bit_identical_volumes_and_terrain(sim):
+    here = _run_here(sim)
+    there = _run_in_another_process(PARTITION)
     assert there == here
     assert any(float.fromhex(v) > 1e-6 for v in here[0])  # something was scooped
 
@@ -96,16 +102,7 @@ def _host_runs_the_reference_profile() -> bool:
     "name, spec", [("gravel-paper", PARTITION), ("rock", ROCK)], ids=["gravel-paper", "rock"]
 )
 def test_the_reference_profile_gives_the_recorded_outcomes_on_this_host(name, spec):
-    env = {**os.environ, **numeric_profile.REFERENCE_ENV}
-    out = subprocess.run(
-        [sys.executable, "-c", _SCRIPT, json.dumps(spec), json.dumps(ACTIONS)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=True,
-        env=env,
-    )
-    vols, height = json.loads(out.stdout.strip().splitlines()[-1])
+    vols, height = _run_in_another_process(spec, {**os.environ, **numeric_profile.REFERENCE_ENV})
     assert (vols, height) == tuple(REFERENCE_OUTCOMES[name])
 
 
