@@ -417,6 +417,7 @@ class SoilModel:
             w[t.upper_b[iy, ix]] += 1.0 - f
         out = {k: float(w @ v) for k, v in _PROP.items()}
         out["packing"] = float(t.packing[iy, ix])
+        out["stone"] = float(w @ self._stone)
         return out
 
     def _deposit(self, at: np.ndarray, volumes: np.ndarray, exclude: np.ndarray | None, win) -> None:
@@ -534,6 +535,8 @@ class SoilModel:
             * min(grain / SCOOP_WIDTH, 1.0)
             * (1.0 + P.jam_rise_gain * rise / max(d, P.jam_min_depth))
         )
+        if not P.stone_interlock:
+            lock *= 1.0 - mp["stone"]
         return mp, rise, lock * self.state.jam_noise
 
     def _strengths(

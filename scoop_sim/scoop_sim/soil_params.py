@@ -57,6 +57,11 @@ class SoilParams:
     # walls (never poured out), counted whole, and not held back by jamming (force chains need
     # many grains across the opening)
     stone_width_fraction: float = 0.5
+    # whether interlocking also raises the soil's strength against a blade in stones (True: the
+    # calibrated model the databases were made with) or, as for their inflow, not (False: fewer
+    # than two stones span the opening, so no force chain forms across it; the blade meets the
+    # stones one by one and catches or shoves each, Grains.enters)
+    stone_interlock: bool = True
     # m, a cell whose surface lies within this of its layer interface exposes the lower layer
     # (the same tolerance as terrain.py's surface_material)
     interface_tolerance: float = 1e-4
@@ -191,11 +196,23 @@ class SoilParams:
                     values[name] = int(text)
                 elif kind in ("str", str):
                     values[name] = str(text)
+                elif kind in ("bool", bool):
+                    values[name] = _parse_bool(text)
                 else:
                     raise InvalidSoilParamsError(f"soil parameter {name!r} ({kind}) cannot be set from text")
             except ValueError as exc:
                 raise InvalidSoilParamsError(f"soil parameter {name!r} wants a {kind}; got {text!r}") from exc
         return replace(self, **values)
+
+
+def _parse_bool(text: str) -> bool:
+    """true / 1 / yes / on or false / 0 / no / off (any case); raises ValueError otherwise."""
+    word = str(text).strip().lower()
+    if word in ("true", "1", "yes", "on"):
+        return True
+    if word in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(text)
 
 
 SOIL_PARAMS = SoilParams()  # the calibrated model

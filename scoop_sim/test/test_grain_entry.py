@@ -58,3 +58,10 @@ def test_overrides_parse_by_the_fields_type_and_name_the_valid_fields():
         SOIL_PARAMS.with_overrides({"no_such": "1"})
     with pytest.raises(InvalidSoilParamsError, match="wants a float"):
         SOIL_PARAMS.with_overrides({"capture_efficiency": "abc"})
+
+
+def test_booleans_parse_from_text_and_anything_else_is_refused():
+    assert SOIL_PARAMS.with_overrides({"stone_interlock": "false"}).stone_interlock is False
+    assert SOIL_PARAMS.with_overrides({"stone_interlock": "True"}).stone_interlock is True
+    with pytest.raises(InvalidSoilParamsError, match="wants a bool"):
+        SOIL_PARAMS.with_overrides({"stone_interlock": "maybe"})

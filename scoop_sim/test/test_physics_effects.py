@@ -4,6 +4,7 @@ grain arrangement and the terrain's small-scale noise change with the seed)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from scoop_planner.scoop_motion import execute_action
 from scoop_sim import bowl
 from scoop_sim.materials import MATERIAL_NAMES, MATERIALS
+from scoop_sim.sim import ScoopSim
 from scoop_sim.soil_params import SOIL_PARAMS
 
 pytestmark = pytest.mark.slow
@@ -151,3 +153,26 @@ def test_rock_stones_as_wide_as_the_scoop_are_caught_whole_now_and_then(sim):
     smallest_stone = math.pi / 6 * (0.8 * MATERIALS["Rock"].grain_size) ** 3 / 0.6  # bulk of one stone
     assert 2 <= len(caught) <= len(vols) // 2
     assert min(caught) >= min(smallest_stone, bowl.LEVEL_CAPACITY) - 1e-9
+
+
+def test_interlocking_holds_a_blade_back_in_gravel_but_not_among_stones_as_wide_as_the_opening(sim):
+    # fewer than two stones span the 8 cm opening, so no force chain forms across it: with
+    # stone_interlock False the blade meets the stones one by one and a hard scoop digs deeper
+    # into Rock than under a soil that also interlocks stones; gravel is interlocked either way
+    interlocked = ScoopSim(
+        width=160, height=120, seed=0, soil_params=replace(SOIL_PARAMS, stone_interlock=True)
+    )
+    free = replace(SOIL_PARAMS, stone_interlock=False)
+    unlocked = ScoopSim(width=160, height=120, seed=0, soil_params=free)
+    try:
+        for material, deeper in (("Rock", True), ("Gravel", False)):
+            spec = {"composition": "single", "materials": [material], **FLAT}
+            held = [r.reached_depth for r in scoops(interlocked, spec, 0.0, 0.07, "hard")]
+            met = [r.reached_depth for r in scoops(unlocked, spec, 0.0, 0.07, "hard")]
+            if deeper:
+                assert np.mean(met) > np.mean(held) + 0.005
+            else:
+                assert met == held
+    finally:
+        interlocked.close()
+        unlocked.close()
