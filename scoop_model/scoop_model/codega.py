@@ -98,7 +98,7 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
 
     One task per optimiser step; features are the tasks' frozen features, each sample's flip
     drawn at random (vertical-flip augmentation). Stops when the epoch's mean training loss
-    has not improved for cfg.patience epochs; the best weights are restored.
+    has not improved for cfg.patience_kernel epochs; the best weights are restored.
     """
     if not residuals:
         raise ModelError("no residual tasks for kernel training: every fold's kernel set is empty")
@@ -114,7 +114,7 @@ def fit_kernel(model: DeepGP, residuals: list[ResidualTask], cfg: TrainConfig, d
         model.kernel_head.load_state_dict(kept["head"])
         model.gp.load_state_dict(kept["gp"])
 
-    stopper = EarlyStopping(cfg.patience, 1e-4, state, load)
+    stopper = EarlyStopping(cfg.patience_kernel, 1e-4, state, load)
     history = []
     bar = tqdm(range(cfg.max_epochs_kernel), desc=desc, disable=not cfg.progress, leave=False)
     for epoch in bar:

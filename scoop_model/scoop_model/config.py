@@ -25,6 +25,7 @@ INT_RANGES = {
     "seed": (0, 2**32 - 1),
     "patience": (1, 1000),
     "patience_mean": (1, 1000),
+    "patience_kernel": (1, 1000),
     "max_epochs_mean": (1, 100000),
     "max_epochs_kernel": (1, 100000),
     "max_epochs_cnp": (1, 100000),
@@ -79,6 +80,11 @@ class TrainConfig:
     residuals' mean z^2 is 1 on average over 0 and 10 shots (``codega.match_spread``; the
     posterior mean is unchanged), ``nlml`` keeps the marginal fit.
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
+    ``patience_kernel`` (ours, 15; the paper's 5 is ``patience``, which DKMT and the CNP keep)
+    early-stops CoDeGa's kernel head on its training NLL: that loss sits on a plateau near 1.30
+    for several epochs before it falls, and patience 5 ended 5 of 12 kernels trained on the
+    simulated databases there (after 10-34 epochs, NLL 1.26-1.30), leaving a kernel that hardly
+    adapts (scoop_model/results/README.md, "CoDeGa's kernel patience").
     ``val_split`` (ours): the deep mean's validation share ``val_fraction`` is drawn as scoops
     (the paper's 10 % of the samples) or as whole terrains (``terrains``: early stopping then
     measures the fit on terrains it never saw, as deployment meets them).
@@ -97,6 +103,7 @@ class TrainConfig:
     lr_cnp: float = 1e-3
     patience: int = 5
     patience_mean: int = 5
+    patience_kernel: int = 15
     val_fraction: float = 0.1
     max_epochs_mean: int = 60
     max_epochs_kernel: int = 60

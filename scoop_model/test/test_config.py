@@ -13,6 +13,7 @@ from scoop_model.errors import ModelError
 def test_the_defaults_are_the_papers_and_valid() -> None:
     cfg = TrainConfig()
     assert (cfg.lr_mean, cfg.lr_kernel, cfg.patience, cfg.val_fraction) == (5e-3, 1e-2, 5, 0.1)
+    assert cfg.patience_kernel == 15  # ours: the paper's 5 stops CoDeGa's kernel on its plateau
 
 
 @pytest.mark.parametrize(
@@ -25,6 +26,7 @@ def test_the_defaults_are_the_papers_and_valid() -> None:
         ("val_fraction", 0.9, "(0, 0.5]"),
         ("patience", 0, "1..1000"),
         ("patience", 2.5, "1..1000"),
+        ("patience_kernel", 0, "1..1000"),
         ("max_epochs_mean", 0, "1..100000"),
         ("batch_size", True, "1..1048576"),
         ("folds", -2, "1..100"),

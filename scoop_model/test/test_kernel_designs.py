@@ -175,7 +175,9 @@ def test_kernel_design_is_checked_and_offered_by_scoop_train():
         TrainConfig(calibration_fraction=0.5)
     text = parser().format_help()
     assert "--kernel-design {final,fold-average}" in text and "--calibration-fraction" in text
-    assert "--volume-transform {none,sqrt}" in text and "--patience-mean" in text
+    assert (
+        "--volume-transform {none,sqrt}" in text and "--patience-mean" in text and "--patience-kernel" in text
+    )
     assert parser().parse_args(["--method", "codega", "--data", "d", "--out", "o"]).kernel_design == (
         TrainConfig.kernel_design
     )
@@ -273,3 +275,29 @@ def test_match_spread_brings_held_out_z2_to_one_and_keeps_the_posterior_mean():
     assert 0.7 < z2[0] < 1.4 and 0.7 < z2[10] < 1.4
     with pytest.raises(ModelError, match="calibration_fraction"):
         codega.match_spread(model, [])
+
+
+def test_the_kernel_head_early_stops_by_its_own_patience_not_the_baselines():
+    # pure-noise residuals: the training NLL stops improving at once, so the epochs run are the
+    # patience read plus the few before the best
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(2)
+    tasks = [
+        codega.ResidualTask(
+            f"t{i}",
+            0,
+            torch.randn(20, 64, generator=gen).abs(),
+            torch.randn(20, 64, generator=gen).abs(),
+            torch.randn(20, 2, generator=gen),
+            torch.randn(20, generator=gen, dtype=torch.float64),
+        )
+        for i in range(4)
+    ]
+
+    def epochs(**kw) -> int:
+        model = DeepGP(Architecture(), InputScaling())
+        cfg = TrainConfig(max_epochs_kernel=40, progress=False, **kw)
+        return codega.fit_kernel(model, tasks, cfg)["epochs"]
+
+    short, long_ = epochs(patience_kernel=2, patience=30), epochs(patience_kernel=30, patience=2)
+    assert short < long_ and long_ >= 30
