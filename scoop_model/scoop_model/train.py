@@ -41,11 +41,11 @@ HYPER_PARAMETERS = {
     "lr_kernel": (float, "Adam lr of CoDeGa's deep kernel (paper 1e-2)"),
     "lr_dkmt": (float, "Adam lr of DKMT's joint training (paper 1e-2, diverges here; see README)"),
     "lr_cnp": (float, "Adam lr of the CNP"),
-    "patience": (int, "early-stopping patience in epochs of DKMT and CNP (paper 5, also the kernel's)"),
+    "patience": (int, "early-stopping patience in epochs of DKMT and the CNP (paper 5, for the kernel too)"),
     "patience_mean": (int, "early-stopping patience in epochs of every deep-mean fit (paper 5)"),
     "patience_kernel": (
         int,
-        "early-stopping patience in epochs of CoDeGa's kernel head (paper 5; see README)",
+        "early-stopping patience in epochs of CoDeGa's kernel head (ours 15, paper 5; see README)",
     ),
     "val_fraction": (float, "share of samples held out to early-stop the deep mean (paper 0.1)"),
     "val_split": (
