@@ -95,6 +95,19 @@ class PoseLog:
                 raise TimeoutError(f"no current_pose within {timeout} s")
             time.sleep(0.01)
 
+    def settled(self, tol: float = 1e-3, window: float = 0.5, timeout: float = 10.0) -> float:
+        """z once two poses ``window`` s apart differ by less than ``tol`` (a compliant arm
+        creeps to its target, and a loaded machine runs the simulation slower)."""
+        t0 = time.monotonic()
+        z = self.now()
+        while time.monotonic() - t0 < timeout:
+            time.sleep(window)
+            z_next = self.now()
+            if abs(z_next - z) < tol:
+                return z_next
+            z = z_next
+        raise TimeoutError(f"the arm did not come to rest within {timeout} s")
+
     def reaches(self, z: float, timeout: float = 5.0) -> float:
         """The highest z received within ``timeout`` s, returning as soon as one is above ``z``:
         the driver reports a retraction once it has streamed it, and the compliant controller
@@ -210,12 +223,11 @@ def test_cancel_retracts_and_stops_the_arm(driver, ros_node) -> None:
     res = get_result(handle, 60)
     assert res.status == GoalStatus.STATUS_CANCELED and res.result.error_code == R.CANCELED
     assert res.result.duration < 6.0
-    time.sleep(0.5)
-    before = log.now()
+    before = log.settled()  # the soft arm creeps up to the retract's end, then rests
     time.sleep(1.0)
     after = log.now()
     assert abs(after - before) < 1e-3  # the arm stays where the retract left it
-    assert after == pytest.approx(z_cancel + 0.1, abs=0.02)
+    assert after == pytest.approx(z_cancel + 0.1, abs=0.02)  # not back on the cancelled dip
 
 
 def test_a_controller_that_goes_silent_while_streaming_ends_the_goal(driver, controller, ros_node) -> None:
