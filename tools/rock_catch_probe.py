@@ -23,13 +23,13 @@ import numpy as np
 from scipy.stats import rankdata
 
 import scoop_experiments.collect as collect
-from scoop_sim import soil
+from scoop_sim import bowl
+from scoop_sim.errors import InvalidSoilParamsError
 from scoop_sim.materials import MATERIAL_NAMES
 from scoop_sim.sim import ScoopSim
 from scoop_sim.soil_params import SOIL_PARAMS
 
 ROCK = MATERIAL_NAMES.index("Rock")
-HALF_OPENING = 0.04  # m
 AHEAD = 0.11  # m past the commanded depth: the 45 deg penetration, the 6 cm drag, the bowl
 
 
@@ -48,26 +48,18 @@ def probe(db: str, terrains: list[int], overrides: dict[str, str], seed: int = 0
     sim = ScoopSim(width=640, height=480, seed=0, soil_params=SOIL_PARAMS.with_overrides(overrides))
     plans = {p.terrain_id: p for p in collect.plans_for(db, seed)}
     records: list[dict] = []
-    blade: list[tuple[float, bool]] = []
-    count_grains = soil.SoilModel._count_grains
     execute = collect.execute_action
-
-    def counted(model) -> None:
-        st = model.state
-        blade.append((float(st.reached_depth), bool(st.stall_time > model.params.jam_time)))
-        count_grains(model)
 
     def observed(sim, x, y, yaw, depth, stiffness):
         g = sim.terrain.grains
         vis = g.surface(sim.terrain.height)
         vis = vis[g.mat[vis] == ROCK]
         before = g.present.copy()
-        blade.clear()
         result = execute(sim, x, y, yaw, depth, stiffness)  # an unreachable start raises: no record
         dx, dy = g.x[vis] - x, g.y[vis] - y
         along = dx * math.cos(yaw) + dy * math.sin(yaw)
         across = -dx * math.sin(yaw) + dy * math.cos(yaw)
-        in_path = (along >= -0.03) & (along <= depth + AHEAD) & (np.abs(across) <= HALF_OPENING)
+        in_path = (along >= -0.03) & (along <= depth + AHEAD) & (np.abs(across) <= bowl.W / 2)
         taken = np.nonzero(before & ~g.present)[0]
         taken = taken[g.mat[taken] == ROCK]
         records.append(
@@ -75,8 +67,8 @@ def probe(db: str, terrains: list[int], overrides: dict[str, str], seed: int = 0
                 "terrain": current[0],
                 "volume": result.volume,
                 "depth": depth,
-                "reached": max((b[0] for b in blade), default=0.0),
-                "jammed": any(b[1] for b in blade),
+                "reached": result.reached_depth,
+                "jammed": result.jammed,
                 "caught": int(taken.size),
                 "caught_visible": int(np.isin(taken, vis).sum()),
                 "stone_in_path": bool(in_path.any()),
@@ -86,14 +78,12 @@ def probe(db: str, terrains: list[int], overrides: dict[str, str], seed: int = 0
         return result
 
     current = [0]
-    soil.SoilModel._count_grains = counted
     collect.execute_action = observed
     try:
         for tid in terrains:
             current[0] = tid
             collect.collect_rows(sim, plans[tid], 100, seed)
     finally:
-        soil.SoilModel._count_grains = count_grains
         collect.execute_action = execute
         sim.close()
     return records
@@ -133,7 +123,11 @@ def main() -> None:
     ap.add_argument("--terrains", type=int, nargs="+", default=[1003, 1007, 1012, 1015])
     ap.add_argument("--soil", action="append", default=[], metavar="NAME=VALUE")
     args = ap.parse_args()
-    print(report(probe(args.db, args.terrains, collect.soil_overrides(args.soil))))
+    try:
+        soil = collect.soil_overrides(args.soil)
+    except (InvalidSoilParamsError, ValueError) as exc:
+        ap.error(f"argument --soil: {exc}")
+    print(report(probe(args.db, args.terrains, soil)))
 
 
 if __name__ == "__main__":

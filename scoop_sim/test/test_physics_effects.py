@@ -159,11 +159,10 @@ def test_interlocking_holds_a_blade_back_in_gravel_but_not_among_stones_as_wide_
     # fewer than two stones span the 8 cm opening, so no force chain forms across it: with
     # stone_interlock False the blade meets the stones one by one and a hard scoop digs deeper
     # into Rock than under a soil that also interlocks stones; gravel is interlocked either way
-    interlocked = ScoopSim(
-        width=160, height=120, seed=0, soil_params=replace(SOIL_PARAMS, stone_interlock=True)
+    interlocked, unlocked = (
+        ScoopSim(width=160, height=120, seed=0, soil_params=replace(SOIL_PARAMS, stone_interlock=flag))
+        for flag in (True, False)
     )
-    free = replace(SOIL_PARAMS, stone_interlock=False)
-    unlocked = ScoopSim(width=160, height=120, seed=0, soil_params=free)
     try:
         for material, deeper in (("Rock", True), ("Gravel", False)):
             spec = {"composition": "single", "materials": [material], **FLAT}
