@@ -211,16 +211,17 @@ def _quat_angle(qa: np.ndarray, qb: np.ndarray) -> float:
 
 
 class _Latest:
-    """Thread-safe latest message and its arrival time (monotonic)."""
+    """Thread-safe latest message and its arrival time (monotonic, and on the node's clock)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self.value: np.ndarray | None = None
         self.stamp = 0.0
+        self.clock_stamp = 0.0  # the node's clock (the simulator's /clock under use_sim_time), s
 
-    def set(self, value: np.ndarray) -> None:
+    def set(self, value: np.ndarray, clock_stamp: float = 0.0) -> None:
         with self._lock:
-            self.value, self.stamp = value, time.monotonic()
+            self.value, self.stamp, self.clock_stamp = value, time.monotonic(), clock_stamp
 
     def clear(self) -> None:
         with self._lock:
@@ -430,7 +431,7 @@ class ArmDriverNode(LifecycleNode):
     def _on_pose(self, msg: PoseStamped) -> None:
         if self._pose_watch is not None:
             self._pose_watch.tick()
-        self._pose.set(pose7_from_msg(msg))
+        self._pose.set(pose7_from_msg(msg), self._now())
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         if self._wrench_watch is not None:
@@ -466,24 +467,38 @@ class ArmDriverNode(LifecycleNode):
         """Shutting down with no current_pose for SHUTDOWN_STALE_S: the controller has stopped."""
         return self.stopping.is_set() and self._pose.get(SHUTDOWN_STALE_S) is None
 
-    def _wait(self, future, timeout: float, what: str):
+    def _controller_lost(self) -> bool:
+        """The controller has stopped, so a retraction has nothing to follow its targets: shutting
+        down with no current_pose for SHUTDOWN_STALE_S, or no current_pose for state_timeout on
+        both the wall clock and the node's clock. (A starved simulator stops its /clock with its
+        poses: that is a pause, and the retraction waits it out.)"""
+        if self._controller_gone_at_shutdown():
+            return True
+        timeout = float(self._p("state_timeout"))
+        return self._pose.get(timeout) is None and self._now() - self._pose.clock_stamp > timeout
+
+    def _wait(self, future, timeout: float, what: str, gone=None):
+        gone = gone or self._controller_gone_at_shutdown
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
         end = time.monotonic() + timeout
         while not done.wait(min(0.05, max(0.0, end - time.monotonic()))):
             if time.monotonic() >= end:
                 raise _Abort(R.CONTROLLER_UNAVAILABLE, f"{what} did not answer within {timeout:.1f} s")
-            if self._controller_gone_at_shutdown():
+            if gone():
                 raise _Abort(R.CONTROLLER_UNAVAILABLE, f"{what} did not answer: the controller has stopped")
         return future.result()
 
-    def _apply_stiffness(self, level: int) -> dict[str, float]:
+    def _apply_stiffness(self, level: int, gone=None) -> dict[str, float]:
+        """Set the controller's stiffness ``level``; ``gone`` () -> bool gives up the wait early
+        (default: the controller stopped at shutdown)."""
+        gone = gone or self._controller_gone_at_shutdown
         wanted = stiffness_parameters(level)
         timeout = float(self._p("controller_timeout"))
         for client in (self._set_params, self._get_params):
             end = time.monotonic() + timeout
             while not client.wait_for_service(timeout_sec=min(0.05, timeout)):
-                if time.monotonic() < end and not self._controller_gone_at_shutdown():
+                if time.monotonic() < end and not gone():
                     continue
                 raise _Abort(
                     R.CONTROLLER_UNAVAILABLE,
@@ -493,6 +508,7 @@ class ArmDriverNode(LifecycleNode):
             self._set_params.call_async(SetParameters.Request(parameters=double_parameters(wanted))),
             timeout,
             "the controller's set_parameters",
+            gone,
         )
         refused = [f"{n}: {r.reason}" for n, r in zip(wanted, res.results, strict=False) if not r.successful]
         if refused or len(res.results) != len(wanted):
@@ -500,7 +516,10 @@ class ArmDriverNode(LifecycleNode):
                 R.CONTROLLER_UNAVAILABLE, f"the controller refused the stiffness parameters: {refused}"
             )
         got = self._wait(
-            self._get_params.call_async(GetParameters.Request(names=list(wanted))), timeout, "get_parameters"
+            self._get_params.call_async(GetParameters.Request(names=list(wanted))),
+            timeout,
+            "get_parameters",
+            gone,
         )
         read = {n: v.double_value for n, v in zip(wanted, got.values, strict=False)}
         if any(abs(read.get(n, np.nan) - v) > 1e-9 for n, v in wanted.items()):
@@ -565,8 +584,8 @@ class ArmDriverNode(LifecycleNode):
         contact gates. ``stiffness_for_phase`` (phase -> level) switches the controller's
         stiffness where the level changes (at rest: every planned segment ends at rest). With
         ``monitor`` None (the retract), limits are not enforced and cancel is ignored; while the
-        driver is shutting down, a retract whose current_pose is SHUTDOWN_STALE_S old ends
-        ("lost": the controller has stopped, so nothing can follow the targets).
+        controller is lost (:meth:`_controller_lost`) a retract ends ("lost": nothing can follow
+        the targets).
         """
         period = 1.0 / float(self._p("stream_rate"))
         fb_period = 1.0 / float(self._p("feedback_rate"))
@@ -639,7 +658,7 @@ class ArmDriverNode(LifecycleNode):
             age = state_timeout + (min(stalled, SIM_STALL_S) if sim_time else 0.0)
             measured = self._pose.get(age)
             force = self._force.get(age)
-            if monitor is None and self._controller_gone_at_shutdown():
+            if monitor is None and self._controller_lost():
                 return "lost", measured
             if measured is None and monitor is not None:
                 raise _Abort(
@@ -696,7 +715,7 @@ class ArmDriverNode(LifecycleNode):
         transfer = int(self._p("transfer_stiffness"))
         if transfer >= 0:  # pull a jammed scoop out with the free-space stiffness, not a soft goal's
             try:
-                self._apply_stiffness(transfer)
+                self._apply_stiffness(transfer, self._controller_lost)
             except _Abort as err:
                 self.get_logger().warn(f"retracting with the current stiffness: {err}")
         schedule = retract_schedule(
@@ -707,9 +726,14 @@ class ArmDriverNode(LifecycleNode):
             1.0 / float(self._p("stream_rate")),
         )
         if self._stream(goal_handle, schedule, None, settle=False)[0] == "lost":
+            if self.stopping.is_set():
+                return (
+                    f"the retraction was given up: no current_pose for {SHUTDOWN_STALE_S:g} s "
+                    "while the driver is shutting down (the controller has stopped)"
+                )
             return (
-                f"the retraction was given up: no current_pose for {SHUTDOWN_STALE_S:g} s "
-                "while the driver is shutting down (the controller has stopped)"
+                f"the retraction was given up: no current_pose for {float(self._p('state_timeout')):g} s "
+                "(state_timeout; the controller has stopped)"
             )
         return "the arm was retracted"
 

@@ -242,6 +242,10 @@ def test_a_controller_that_goes_silent_while_streaming_ends_the_goal(driver, con
     # finds stale first is named (on a loaded machine the last wrench may come before the last pose)
     assert res.result.error_code in (R.CONTROLLER_UNAVAILABLE, R.FORCE_SENSOR_UNAVAILABLE)
     assert "while streaming" in res.result.error_msg, res.result.error_msg
+    if res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE:
+        # a lost wrench retracts, but with the pose gone too nothing follows the retraction: it
+        # is given up (CI: waiting out the dead controller's parameter service took 3 s more)
+        assert "retraction was given up" in res.result.error_msg, res.result.error_msg
     # the watchdog (state_timeout) ended it, not the end of the 8 s trajectory
     assert time.monotonic() - t_silent < STATE_TIMEOUT + 3.0
 
@@ -270,6 +274,22 @@ def test_a_wrench_that_stops_mid_scoop_aborts_and_retracts(driver, ros_node) -> 
     assert "retracted" in res.result.error_msg and res.result.duration < 8.0
     z_low = log.since(t0).min()
     assert log.reaches(z_low + 0.08) > z_low + 0.08  # retracted up from where it stopped
+
+
+@pytest.mark.parametrize("controller", [{"wrench_for": 1.0}], indirect=True)
+def test_a_retraction_with_nothing_to_follow_it_is_given_up(driver, controller) -> None:
+    """The wrench stops, then the whole controller: the lost wrench aborts and retracts, and the
+    retraction ends once current_pose is state_timeout old, saying so (it waited out the dead
+    controller's parameter service, controller_timeout 3 s, then streamed 0.1 m to nobody)."""
+    _, client, _ = driver
+    handle = _send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT))
+    time.sleep(1.5)  # the wrench stopped 1 s after the first target; the pose goes on
+    controller.terminate()
+    t_silent = time.monotonic()
+    res = get_result(handle, 60)
+    assert res.result.error_code == R.FORCE_SENSOR_UNAVAILABLE, res.result.error_msg
+    assert "retraction was given up" in res.result.error_msg, res.result.error_msg
+    assert time.monotonic() - t_silent < STATE_TIMEOUT + 2.5
 
 
 def _approach_dip(depth: float, duration: float) -> ScoopTrajectory:
