@@ -2,7 +2,7 @@
 
 The graph's path replayed on the pure simulator, with the arm driver's own pieces
 (scoop_arm_driver's stream clock, limit monitor and retract, scoop_planner's move to the
-measuring pose): soft scoops in rock (three seeded terrains, at least two of which must
+measuring pose): soft scoops in gravel (three seeded terrains, at least two of which must
 reproduce the jam), their closing turn timed as the planner's joint limits time it (~1.5 s,
 slower than the simulator's own 1.1 s), stall against interlocked grains in the closing turn
 until the tracking error passes the driver's limit. The driver then retracts
@@ -38,12 +38,14 @@ from scoop_sim.impedance import HARD, SOFT
 from scoop_sim.sim import Q_READY, ScoopSim
 
 pytestmark = pytest.mark.slow
-ROCK = {"composition": "single", "materials": ["Rock"]}
+# gravel's grains interlock against the blade (Rock's stones, fewer than two across the opening,
+# do not since 2026-12-24: scoop_sim README, "Interlocking among stones")
+GRAVEL = {"composition": "single", "materials": ["Gravel"]}
 # (terrain seed, soft scoop x, y (m), yaw (rad), depth (m)): scoops that jam in the closing turn
 CASES = (
-    (38, (0.0131, 0.087, 5 * math.pi / 4, 0.065)),
-    (32, (-0.1492, 0.0715, math.pi, 0.065)),
-    (15, (0.0451, 0.0377, 5 * math.pi / 4, 0.08)),
+    (1, (-0.145, 0.0501, 5 * math.pi / 4, 0.08)),
+    (9, (0.1443, 0.0297, 7 * math.pi / 4, 0.08)),
+    (12, (-0.0042, 0.0623, 0.0, 0.08)),
 )
 CLOSING_STRETCH = 1.35  # the planner's closing turn (joint limits) over the simulator's timing
 PERIOD = 0.008  # s, target updates (2 physics steps; the driver streams at 100 Hz)
@@ -129,11 +131,11 @@ def _scoop_schedule(sim: ScoopSim, action: tuple[float, float, float, float]) ->
 def test_soft_scoops_jammed_in_the_closing_turn_are_pulled_out_to_the_measuring_pose(sim):
     jammed, ends = [], []
     for seed, action in CASES:
-        sim.reset(seed, ROCK)
+        sim.reset(seed, GRAVEL)
         schedule = _scoop_schedule(sim, action)
         sim._teleport(sim.solve_ik(sim.T_tray_base @ _matrix(schedule.poses[0]), Q_READY))
         outcome, phase, message = _stream(sim, schedule, SOFT, MAX_FORCE)
-        # the jam: the soft scoop is held back in the closing turn, stalled against the rock
+        # the jam: the soft scoop is held back in the closing turn, stalled against the gravel
         if (outcome, phase) != ("abort", PHASE_CLOSE) or not sim.soil.state.in_scoop:
             continue
         assert "tracking error" in message and sim.soil.state.stall_time > 0.0, message

@@ -9,7 +9,7 @@ whether it jammed. Prints per terrain how often a visible stone's centre lay in 
 catch (AUC), next to the blade's reached depth and its correlation with the commanded depth.
 
     source tools/env.sh
-    python tools/rock_catch_probe.py --terrains 1003 1007 [--soil stone_interlock=true]
+    python tools/rock_catch_probe.py --terrains 1003 1007 [--soil stone_interlock=true --soil grain_entry=clear]
 
 Measured with it: scoop_model/results/README.md, "Stones as wide as the opening".
 """

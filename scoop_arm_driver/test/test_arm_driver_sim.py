@@ -118,53 +118,72 @@ def _plan(plan_client, x: float, y: float, yaw: float, depth: float, stiffness: 
 
 
 class Watch:
-    """The controller's measured poses and the driver's latest feedback."""
+    """The controller's measured poses (wall arrival, stamp on the simulator's clock, pose) and
+    the driver's latest feedback."""
 
     def __init__(self, node) -> None:
         self._lock = threading.Lock()
-        self.poses: list[tuple[float, np.ndarray]] = []
+        self.poses: list[tuple[float, float, np.ndarray]] = []
         self.phase = -1
         node.create_subscription(PoseStamped, "/cartesian_compliance_controller/current_pose", self._on, 50)
 
     def _on(self, msg: PoseStamped) -> None:
         p, o = msg.pose.position, msg.pose.orientation
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self._lock:
-            self.poses.append((time.monotonic(), np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])))
+            self.poses.append((time.monotonic(), stamp, np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])))
 
     def on_feedback(self, fb) -> None:
         self.phase = int(fb.feedback.phase)
 
     def latest(self) -> np.ndarray:
+        return self.latest_stamped()[1]
+
+    def latest_stamped(self) -> tuple[float, np.ndarray]:
+        """(stamp, pose) of the latest current_pose, which must have arrived within 1 s."""
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline:
             with self._lock:
                 if self.poses and time.monotonic() - self.poses[-1][0] < 1.0:
-                    return self.poses[-1][1].copy()
+                    return self.poses[-1][1], self.poses[-1][2].copy()
             time.sleep(0.05)
         raise TimeoutError("no recent current_pose from the simulator")
 
-    def settled(self, window: float = 0.5, timeout: float = 20.0) -> np.ndarray:
-        """The pose once it moved less than 1 mm and 0.2 deg over `window` s of poses (at most
-        `timeout` s): on a loaded machine the simulator runs slower than real time, so the arm
-        may still be converging when the driver's settle_time (wall clock) has passed."""
+    def settled(self, window: float = 0.5, timeout: float = 20.0) -> tuple[float, np.ndarray]:
+        """(stamp, pose) once the arm moved less than 1 mm and 0.2 deg over `window` s of the
+        simulator's clock; raises TimeoutError after `timeout` wall s. The clock is the poses'
+        stamps: a loaded machine runs the simulator slower than real time and in bursts, so a
+        wall-clock window may hold no simulated motion at all."""
         deadline = time.monotonic() + timeout
-        while True:
-            now = time.monotonic()
+        moved = math.inf
+        while time.monotonic() <= deadline:
             with self._lock:
-                recent = [p for t, p in self.poses if t >= now - window]
-                old = [p for t, p in self.poses if t < now - window]
-            if recent and old:
-                a, b = matrix_from_pose7(old[-1]), matrix_from_pose7(recent[-1])
-                still = np.linalg.norm(a[:3, 3] - b[:3, 3]) < 1e-3
-                if still and rotation_angle(a[:3, :3], b[:3, :3]) < math.radians(0.2):
-                    return recent[-1].copy()
-            if now > deadline:
-                return self.latest()
+                last_stamp, last = (self.poses[-1][1], self.poses[-1][2]) if self.poses else (None, None)
+                old = [q for _, st, q in self.poses if last_stamp is not None and st <= last_stamp - window]
+            if old:
+                a, b = matrix_from_pose7(old[-1]), matrix_from_pose7(last)
+                moved = float(np.linalg.norm(a[:3, 3] - b[:3, 3]))
+                if moved < 1e-3 and rotation_angle(a[:3, :3], b[:3, :3]) < math.radians(0.2):
+                    return last_stamp, last.copy()
             time.sleep(0.1)
+        raise TimeoutError(
+            f"the arm did not come to rest within {timeout} s: {moved * 1e3:.1f} mm in the last {window} s"
+        )
+
+    def after(self, stamp: float, timeout: float = 20.0) -> np.ndarray:
+        """The first pose stamped at least `stamp` (the simulator's clock)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() <= deadline:
+            with self._lock:
+                later = [q for _, st, q in self.poses if st >= stamp]
+            if later:
+                return later[0].copy()
+            time.sleep(0.05)
+        raise TimeoutError(f"no current_pose stamped {stamp:.2f} s or later within {timeout} s")
 
     def z_since(self, t0: float) -> np.ndarray:
         with self._lock:
-            return np.array([p[2] for t, p in self.poses if t >= t0])
+            return np.array([p[2] for t, _, p in self.poses if t >= t0])
 
 
 def _read_stiffness(params) -> list[float]:
@@ -216,7 +235,7 @@ def test_soft_and_hard_scoops_reach_the_measuring_pose(graph, ros_node) -> None:
         # at rest the controller's steady-state error is tiny (gravity compensated; the held
         # sand's weight, ~3 N at ~0.1 m, tilts the 20 Nm/rad wrist by ~1 deg): 2 cm and 3 deg
         # hold once the arm has settled
-        T_end = matrix_from_pose7(watch.settled())
+        T_end = matrix_from_pose7(watch.settled()[1])
         gap = float(np.linalg.norm(T_end[:3, 3] - T_base_measure[:3, 3]))
         tilt = rotation_angle(T_end[:3, :3], T_base_measure[:3, :3])
         assert gap < 0.02 and tilt < math.radians(3.0), f"ends {gap:.3f} m, {math.degrees(tilt):.1f} deg off"
@@ -256,8 +275,7 @@ def test_force_limit_aborts_and_cancel_stops_the_arm(graph, ros_node) -> None:
     # where the cancel found the arm: the lowest point after the request (on a loaded machine
     # the arm may still descend for a moment before the driver reads the cancel)
     z_cancel = watch.z_since(t_cancel).min()
-    before = watch.settled()  # the simulator may run slower than real time
-    time.sleep(1.0)
-    after = watch.latest()
+    stamp, before = watch.settled()  # the simulator may run slower than real time
+    after = watch.after(stamp + 1.0)  # 1 s later on the simulator's clock
     assert np.linalg.norm(after[:3] - before[:3]) < 3e-3  # stopped
     assert after[2] > z_cancel + 0.08  # retracted (0.1 m) up from where the cancel found it

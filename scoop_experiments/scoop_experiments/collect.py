@@ -261,8 +261,8 @@ def parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a soil model constant other than the calibrated one (scoop_sim.soil_params.SoilParams), "
-        "e.g. grain_entry=centre; repeatable; recorded in OUT/plan.json",
+        help="a soil model constant other than its default (scoop_sim.soil_params.SoilParams), "
+        "e.g. grain_entry=clear; repeatable; recorded in OUT/plan.json",
     )
     return ap
 

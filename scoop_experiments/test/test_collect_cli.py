@@ -107,8 +107,8 @@ def test_the_digest_follows_the_rows_not_the_file_layout(tmp_path):
 
 def test_a_soil_constant_reaches_the_simulator_and_the_plan_record(tmp_path):
     runner = collect.CollectRunner(
-        64, 48, collect.soil_overrides(["grain_entry=centre", "capture_efficiency=0.5"])
+        64, 48, collect.soil_overrides(["grain_entry=clear", "capture_efficiency=0.5"])
     )
-    assert runner.sim.soil_params.grain_entry == "centre"
+    assert runner.sim.soil_params.grain_entry == "clear"
     assert runner.sim.soil_params.capture_efficiency == 0.5
-    assert collect.CollectRunner(64, 48).sim.soil_params.grain_entry == "clear"  # the calibrated default
+    assert collect.CollectRunner(64, 48).sim.soil_params.grain_entry == "centre"  # the default

@@ -135,7 +135,7 @@ class Footprint:
 class SoilModel:
     """The soil of one terrain; call step() once per physics step with the scoop pose.
 
-    params: the model's constants (default: the calibrated SOIL_PARAMS).
+    params: the model's constants (default: SOIL_PARAMS).
     """
 
     def __init__(self, terrain: Terrain, params: SoilParams = SOIL_PARAMS) -> None:

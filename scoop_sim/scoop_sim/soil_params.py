@@ -5,8 +5,9 @@ the scoop (robot.py, bowl.py) or the grid (terrain.py) is a field here, with its
 it has its value. Three kinds of number stay in the code: halves that come from geometry (the
 centre of a buried length, the two flanks of a blade, the mean of a pressure that grows
 linearly with depth), the clamps of a ratio to [0, 1], and the right angle of a vertical back
-face. Changing a field changes the model's outcomes; the defaults are the calibrated model that
-the databases and the paper's tables were made with.
+face. Changing a field changes the model's outcomes; the defaults are the model that the
+committed databases and the paper's tables were made with (``stone_interlock`` and
+``grain_entry`` changed on 2026-12-24: scoop_sim README).
 """
 
 from __future__ import annotations
@@ -58,10 +59,11 @@ class SoilParams:
     # many grains across the opening)
     stone_width_fraction: float = 0.5
     # whether interlocking also raises the soil's strength against a blade in stones (True: the
-    # calibrated model the databases were made with) or, as for their inflow, not (False: fewer
-    # than two stones span the opening, so no force chain forms across it; the blade meets the
-    # stones one by one and catches or shoves each, Grains.enters)
-    stone_interlock: bool = True
+    # model the databases were made with until 2026-12-24, under which a blade stalled at a
+    # median 1.3 cm in Rock whatever the command) or, as for their inflow, not (False, the
+    # databases since: fewer than two stones span the opening, so no force chain forms across
+    # it; the blade meets the stones one by one and catches or shoves each, Grains.enters)
+    stone_interlock: bool = False
     # m, a cell whose surface lies within this of its layer interface exposes the lower layer
     # (the same tolerance as terrain.py's surface_material)
     interface_tolerance: float = 1e-4
@@ -98,10 +100,10 @@ class SoilParams:
     # share of a grain's bulk volume that must be in the load for the last grain to count
     grain_keep_fraction: float = 0.5
     # how a grain the blade meets gets past the side walls (grains.GRAIN_ENTRY_RULES): "clear"
-    # (it must fit between them where it lies; the calibrated model the databases were made
-    # with) or "centre" (a wall's leading edge turns a grain it straddles toward the side its
-    # centre is on); see Grains.enters
-    grain_entry: str = "clear"
+    # (it must fit between them where it lies; the databases until 2026-12-24) or "centre" (a
+    # wall's leading edge turns a grain it straddles toward the side its centre is on, as a
+    # wedge does; the databases since); see Grains.enters
+    grain_entry: str = "centre"
 
     # ------------------------------------------------------------------ interlocking (jamming)
     # m ahead of the tip along the drag direction: first and last point, and number of points,
@@ -215,4 +217,4 @@ def _parse_bool(text: str) -> bool:
     raise ValueError(text)
 
 
-SOIL_PARAMS = SoilParams()  # the calibrated model
+SOIL_PARAMS = SoilParams()  # the model of the committed databases

@@ -1,7 +1,7 @@
 """Offline scoops stop at the arm's force limit as the graph's do, and the tray-wide compaction
 decides which scoops reach it.
 
-- a deep stiff scoop in Rock passes the arm driver's default limit (cell.yaml): ScoopSim aborts
+- a deep stiff scoop in Slate (interlocking flakes) passes the arm driver's default limit (cell.yaml): ScoopSim aborts
   it there and pulls the tool straight up, out of the soil, as the arm driver does; without a
   limit the same scoop runs through (far above the limit);
 - the limit is checked when the simulator is made;
@@ -20,14 +20,16 @@ from scoop_sim.errors import InvalidSpecError
 from scoop_sim.sim import ScoopSim
 from scoop_sim.terrain import Terrain, TerrainSpec
 
-ROCK = {"composition": "single", "materials": ["Rock"], "features": [], "base_height": 0.10}
+# Slate's flakes interlock against the blade (Rock's stones do not: fewer than two span the
+# opening, and such a scoop stays under the limit, at 74 N)
+SLATE = {"composition": "single", "materials": ["Slate"], "features": [], "base_height": 0.10}
 DEEP_HARD = (0.0, 0.0, 0.0, 0.09, "hard")
 
 
 @pytest.mark.slow
 def test_a_scoop_past_the_force_limit_is_aborted_and_retracted(sim):
     assert sim.max_force == CELL.default_max_force
-    sim.reset(0, ROCK)
+    sim.reset(0, SLATE)
     surface = float(sim.surface_height(0.0, 0.0))
     limited = execute_action(sim, *DEEP_HARD)
     print(f"limited: peak {limited.peak_force:.1f} N, depth {limited.reached_depth * 100:.1f} cm")
@@ -39,7 +41,7 @@ def test_a_scoop_past_the_force_limit_is_aborted_and_retracted(sim):
     assert last[2, 3] > surface
     sim.max_force = None
     try:
-        sim.reset(0, ROCK)
+        sim.reset(0, SLATE)
         free = execute_action(sim, *DEEP_HARD)
     finally:
         sim.max_force = CELL.default_max_force

@@ -41,7 +41,7 @@ def test_small_grains_get_the_same_band_by_both_rules_while_it_clears_the_walls(
 
 
 def test_the_rule_is_a_checked_soil_constant():
-    assert SOIL_PARAMS.grain_entry == "clear" and set(GRAIN_ENTRY_RULES) == {"clear", "centre"}
+    assert SOIL_PARAMS.grain_entry == "centre" and set(GRAIN_ENTRY_RULES) == {"clear", "centre"}
     with pytest.raises(InvalidSoilParamsError, match="clear, centre"):
         SoilParams(grain_entry="sideways")
     with pytest.raises(ValueError, match="unknown grain entry rule"):
@@ -50,10 +50,10 @@ def test_the_rule_is_a_checked_soil_constant():
 
 def test_overrides_parse_by_the_fields_type_and_name_the_valid_fields():
     p = SOIL_PARAMS.with_overrides(
-        {"grain_entry": "centre", "capture_efficiency": "0.5", "settle_margin": "10"}
+        {"grain_entry": "clear", "capture_efficiency": "0.5", "settle_margin": "10"}
     )
-    assert (p.grain_entry, p.capture_efficiency, p.settle_margin) == ("centre", 0.5, 10)
-    assert SOIL_PARAMS.grain_entry == "clear"  # a copy
+    assert (p.grain_entry, p.capture_efficiency, p.settle_margin) == ("clear", 0.5, 10)
+    assert SOIL_PARAMS.grain_entry == "centre"  # a copy
     with pytest.raises(InvalidSoilParamsError, match="valid: gravity"):
         SOIL_PARAMS.with_overrides({"no_such": "1"})
     with pytest.raises(InvalidSoilParamsError, match="wants a float"):
@@ -61,7 +61,7 @@ def test_overrides_parse_by_the_fields_type_and_name_the_valid_fields():
 
 
 def test_booleans_parse_from_text_and_anything_else_is_refused():
-    assert SOIL_PARAMS.with_overrides({"stone_interlock": "false"}).stone_interlock is False
-    assert SOIL_PARAMS.with_overrides({"stone_interlock": "True"}).stone_interlock is True
+    assert SOIL_PARAMS.with_overrides({"stone_interlock": "true"}).stone_interlock is True
+    assert SOIL_PARAMS.with_overrides({"stone_interlock": "False"}).stone_interlock is False
     with pytest.raises(InvalidSoilParamsError, match="wants a bool"):
         SOIL_PARAMS.with_overrides({"stone_interlock": "maybe"})

@@ -78,12 +78,12 @@ def test_another_process_gives_bit_identical_volumes_and_terrain(sim):
 # the height map's SHA-256. Without the profile that host gets other last bits in both.
 REFERENCE_OUTCOMES = {
     "gravel-paper": (
-        ["0x1.a121767c23b3cp-13", "0x1.d011676a35eafp-16", "0x0.0p+0"],
-        "e6e51095b2500daa1f762d510d6a81eb0d96f62236e950dff150c5811161867a",
+        ["0x1.65a07f87e69fbp-12", "0x1.d011676a35eafp-16", "0x1.66720bdf566edp-12"],
+        "22825e603ba5a16969e8f10a83c880ac886066369fd9911eacbe0bddf5e8dd76",
     ),
     "rock": (
-        ["0x0.0p+0", "0x0.0p+0", "0x0.0p+0"],
-        "38e08650d5131e0ca44d92e2767bf4af7ac38952dc7b1924ae9f103b66563e23",
+        ["0x1.6ceba5bb9c4a7p-12", "0x0.0p+0", "0x1.6ceba5bb9c4a7p-12"],
+        "3ad789129b3b39422eba53cbaa41e0d20965d4badb7e2a90396d13fee0822c61",
     ),
 }
 
@@ -160,7 +160,7 @@ def test_a_rock_scoop_holds_the_visible_stones_its_bowl_met(sim):
         (r, c), z_top = _stone_pixel(sim, g.x[i], g.y[i], h[g.iy[i], g.ix[i]])
         _, z_bare = _stone_pixel(sim, g.x[i], g.y[i], bare[g.iy[i], g.ix[i]])
         assert abs(depth[r, c] - z_top) < abs(depth[r, c] - z_bare), i
-    caught, aimed = [], 0
+    caught, aimed, with_visible = [], 0, 0
     for i in central[:6]:
         for behind in (0.0, 0.02):
             sim.reset(3, ROCK)
@@ -172,13 +172,17 @@ def test_a_rock_scoop_holds_the_visible_stones_its_bowl_met(sim):
             stones = float(bulk_volume(g.d[gone]).sum()) if gone.size else 0.0
             assert held_before_measure == pytest.approx(min(stones, bowl.VOLUME))
             if gone.size:
-                # taken from under the opening's path (yaw 0: along +x at the stone's y), and
-                # among them a stone that lay visible (buried ones may come too)
+                # taken from under the opening's path (yaw 0: along +x at the stone's y)
                 assert np.all(np.abs(g.y[gone] - g.y[i]) <= bowl.W / 2 + 1e-9), (i, gone)
-                assert np.isin(gone, visible).any(), (i, gone)
-                aimed += int(i in gone)
+                with_visible += int(np.isin(gone, visible).any())
+                aimed += int(behind > 0.0 and i in gone)
                 caught.append(res.volume)
-    assert len(caught) >= 2 and aimed >= 2
+    # a catch holds a stone that lay visible (buried ones may come too; the blade, 6 cm deep,
+    # can take a buried stone alone: 1 of the 9 catches here), and a scoop that starts 2 cm
+    # behind a visible stone mostly catches that stone (5 of 6; one started on its centre
+    # mostly takes the next one ahead)
+    assert len(caught) >= 4 and with_visible >= len(caught) - 1, (len(caught), with_visible)
+    assert aimed >= 4, aimed
 
 
 def test_hidden_fields_are_smooth_and_seeded_by_the_terrain():
