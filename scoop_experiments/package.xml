@@ -32,6 +32,7 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>geometry_msgs</test_depend>
+  <test_depend>sensor_msgs</test_depend>
   <test_depend>python3-mcap</test_depend>
   <test_depend>python3-mcap-ros2</test_depend>
   <test_depend>python3-pytest</test_depend>

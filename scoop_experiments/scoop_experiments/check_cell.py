@@ -2,8 +2,9 @@
 
     scoop_check_cell [--graph real_cell] [--duration 3] [--zero-ft] [--json FILE]
 
-Samples the running cell for ``--duration`` s (every topic the graph reads, the controller
-manager, the F/T zeroing service, the arm driver's lifecycle state), prints the checklist of
+Samples the running cell for ``--duration`` s, up to three times that while a topic has given
+fewer than three messages (every topic the graph reads, the controller manager, the F/T zeroing
+service, the arm driver's lifecycle state), prints the checklist of
 :mod:`scoop_experiments.preflight`, one ``[PASS]`` / ``[FAIL]`` line a check, and exits 0 when
 every check passes, 1 when one fails, 2 on bad arguments. What it expects (topic names, frames,
 the controller, the image size) comes from the graph file's parameters over the nodes' defaults,
@@ -70,6 +71,13 @@ from scoop_planner.trajectory_node import PARAMETERS as TRAJECTORY
 DEFAULT_GRAPH = "real_cell"
 DEFAULT_CONTROLLER_MANAGER = "/controller_manager"
 CALL_TIMEOUT_S = 10.0  # s for a service to appear, and again to answer (a loaded machine)
+# A topic with fewer than RATE_MESSAGES arrivals after the sampling time is sampled on, up to
+# SAMPLE_PATIENCE times that time in all: a subscription made for the preflight is matched with
+# a publisher on another computer only after discovery crosses the link, which on a loaded
+# machine took most of the mission's 2 s (CI, two namespaces: one camera image, then the rate
+# was called short). A healthy cell is not sampled longer; a dead topic costs the extra time.
+RATE_MESSAGES = 3
+SAMPLE_PATIENCE = 3.0
 
 
 def _file_parameters(path: str, spec: NodeSpec) -> dict[str, Any]:
@@ -221,6 +229,11 @@ class _Sampler:
                 f = msg.wrench.force
                 s.forces_n.append(float(np.linalg.norm([f.x, f.y, f.z])))
 
+    def fewest_arrivals(self) -> int:
+        """The fewest messages any expected topic has given so far."""
+        with self.lock:
+            return min((len(t) for t in self.arrivals.values()), default=0)
+
     def finish(self) -> CellSnapshot:
 
         own = self.node.get_name()
@@ -277,7 +290,8 @@ def _call(node, srv_type, name: str, request, wait: Callable[[float], None], tim
 def sample_cell(
     node, expect: CellExpectation, duration: float, zero_ft: bool, wait: Callable[[float], None]
 ) -> CellSnapshot:
-    """Sample the running cell through ``node`` for ``duration`` s.
+    """Sample the running cell through ``node`` for ``duration`` s (up to ``SAMPLE_PATIENCE`` x
+    ``duration`` while an expected topic has given fewer than ``RATE_MESSAGES`` messages).
 
     ``wait(dt)`` lets ``dt`` s pass while ``node``'s callbacks run: it spins the node, or only
     sleeps where another thread spins it.
@@ -299,8 +313,10 @@ def sample_cell(
     else:
         zero_error = "none configured (the arm driver's zero_ft_service is empty)"
     sampler = _Sampler(node, expect)
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
+    start = time.monotonic()
+    while (elapsed := time.monotonic() - start) < duration or (
+        elapsed < SAMPLE_PATIENCE * duration and sampler.fewest_arrivals() < RATE_MESSAGES
+    ):
         wait(0.05)
     snap = sampler.finish()
     snap.zero_ft, snap.zeroed = zero_error, zeroed
@@ -355,7 +371,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--graph", default=DEFAULT_GRAPH, help="graph file or scoop_bringup graph name (default real_cell)"
     )
-    ap.add_argument("--duration", type=float, default=3.0, help="s to sample the topics, 0.5..60 (default 3)")
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=3.0,
+        help="s to sample the topics (up to 3x while one has given < 3 messages), 0.5..60 (default 3)",
+    )
     ap.add_argument("--zero-ft", action="store_true", help="zero the F/T sensor first (scoop in free space!)")
     ap.add_argument(
         "--controller-manager",
