@@ -52,6 +52,8 @@ def depth_noise(patches: torch.Tensor, generator: torch.Generator, sigma_m: floa
     return torch.cat([patches[:, :3], patches[:, 3:] + noise], dim=1)
 
 
-def augment_mean(patches: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """All three augmentations used when training the deep mean."""
-    return depth_noise(hue_jitter(vertical_flip(patches, generator), generator), generator)
+def augment_mean(
+    patches: torch.Tensor, generator: torch.Generator, max_hue_shift: float = 0.05
+) -> torch.Tensor:
+    """All three augmentations used when training the deep mean (``max_hue_shift``: hue_jitter's)."""
+    return depth_noise(hue_jitter(vertical_flip(patches, generator), generator, max_hue_shift), generator)

@@ -64,7 +64,9 @@ class ResidualTask:
     """One kernel-training task: frozen features of its fold's extractor and mean residuals.
 
     features / features_flipped: (n, F) of the patches and of their vertical flips;
-    actions: (n, 2); residual: (n,) normalised volume minus the fold mean.
+    actions: (n, 2); residual: (n,) normalised volume minus the fold mean; prior: (n,) the fold
+    mean itself (normalised), None where unknown (then the spread is matched on the residual's scale
+    only).
     """
 
     name: str
@@ -73,6 +75,7 @@ class ResidualTask:
     features_flipped: torch.Tensor
     actions: torch.Tensor
     residual: torch.Tensor
+    prior: torch.Tensor | None = None
 
 
 def residual_tasks(
@@ -86,10 +89,9 @@ def residual_tasks(
         for t in tasks:
             p = torch.as_tensor(t.patches)
             a = action_inputs(torch.as_tensor(t.depth), torch.as_tensor(t.stiffness), mean_model.scaling)
-            r = normalise_volume(t.volume, mean_model.scaling).to(torch.float64) - torch.as_tensor(
-                predict_mean(mean_model, t)
-            )
-            out.append(ResidualTask(t.name, fold, encode(p), encode(torch.flip(p, dims=[-2])), a, r))
+            prior = torch.as_tensor(predict_mean(mean_model, t)).to(torch.float64)
+            r = normalise_volume(t.volume, mean_model.scaling).to(torch.float64) - prior
+            out.append(ResidualTask(t.name, fold, encode(p), encode(torch.flip(p, dims=[-2])), a, r, prior))
     return out
 
 
@@ -177,7 +179,28 @@ def calibrate_gp(model: DeepGP, residuals: list[ResidualTask], steps: int = 300,
     }
 
 
+SPREAD_SPACES = {"z2": "target", "z2-volume": "volume"}  # TrainConfig.spread_fit -> match_spread's space
 SPREAD_SHOTS = (0, 10)  # shot counts whose held-out z^2 match_spread brings to 1 (Table I's 0 and 10)
+
+
+def split_posteriors(
+    corr: np.ndarray, r: np.ndarray, outputscale: float, noise: float, task_splits: list
+) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """One task's predictive residual at its queries, per split: [(shots, query index (m,),
+    mean (m,), variance of a new observation (m,))]. corr: (n, n) kernel correlation (unit
+    diagonal); r: (n,) residuals; task_splits: [(shots, support index (k,), query index (m,))]."""
+    out = []
+    for k, s, q in task_splits:
+        if k == 0:
+            out.append((k, q, np.zeros(len(q)), np.full(len(q), outputscale + noise)))
+            continue
+        k_ss = outputscale * corr[np.ix_(s, s)] + (noise + 1e-9) * np.eye(len(s))
+        k_qs = outputscale * corr[np.ix_(q, s)]
+        chol = np.linalg.cholesky(k_ss)
+        v = np.linalg.solve(chol, k_qs.T)
+        w = np.linalg.solve(chol, r[s])
+        out.append((k, q, v.T @ w, np.maximum(outputscale - (v * v).sum(axis=0), 1e-12) + noise))
+    return out
 
 
 def held_out_z2(
@@ -191,33 +214,60 @@ def held_out_z2(
     """
     sums: dict[int, list[float]] = {}
     for c, r, task_splits in zip(corr, residuals, splits, strict=True):
-        for k, s, q in task_splits:
+        for k, q, mean, var in split_posteriors(c, r, outputscale, noise, task_splits):
             rq = r[q]
-            if k == 0:
-                z2 = float(np.mean(rq * rq)) / (outputscale + noise)
-            else:
-                k_ss = outputscale * c[np.ix_(s, s)] + (noise + 1e-9) * np.eye(len(s))
-                k_qs = outputscale * c[np.ix_(q, s)]
-                chol = np.linalg.cholesky(k_ss)
-                v = np.linalg.solve(chol, k_qs.T)
-                w = np.linalg.solve(chol, r[s])
-                mean = v.T @ w
-                var = np.maximum(outputscale - (v * v).sum(axis=0), 1e-12) + noise
-                z2 = float(np.mean((rq - mean) ** 2 / var))
+            z2 = (
+                float(np.mean(rq * rq)) / (outputscale + noise)
+                if k == 0
+                else float(np.mean((rq - mean) ** 2 / var))
+            )
             sums.setdefault(k, []).append(z2)
     return {k: float(np.mean(v)) for k, v in sums.items()}
 
 
+SPREAD_FACTORS = np.exp(np.linspace(math.log(1 / 16), math.log(16), 81))  # the factors volume z^2 tries
+
+
+def volume_z2(
+    posteriors: list[list],
+    priors: list[np.ndarray],
+    targets: list[np.ndarray],
+    scaling: InputScaling,
+    c: float,
+) -> dict[int, float]:
+    """Mean z^2 in m^3 per shot count with every predictive variance scaled by ``c``.
+
+    posteriors: per task ``split_posteriors``' output at c = 1; priors, targets: per task (n,)
+    the fold mean and the observation, normalised. The Gaussian on the target is turned into a
+    mean and std in m^3 as deployment turns it (``InputScaling.from_target``)."""
+    sums: dict[int, list[float]] = {}
+    for task_post, prior, y in zip(posteriors, priors, targets, strict=True):
+        for k, q, mean, var in task_post:
+            m3, std = scaling.from_target(prior[q] + mean, c * var)
+            truth, _ = scaling.from_target(y[q], np.zeros(len(q)))
+            sums.setdefault(k, []).append(float(np.mean((truth - m3) ** 2 / np.maximum(std * std, 1e-30))))
+    return {k: float(np.mean(v)) for k, v in sums.items()}
+
+
 def match_spread(
-    model: DeepGP, residuals: list[ResidualTask], draws: int = 4, seed: int = 0, shots: tuple = SPREAD_SHOTS
+    model: DeepGP,
+    residuals: list[ResidualTask],
+    draws: int = 4,
+    seed: int = 0,
+    shots: tuple = SPREAD_SHOTS,
+    space: str = "target",
 ) -> dict:
     """Scale ``model.gp``'s outputscale and noise by one factor c so that on the held-out residual
     tasks the query residuals' mean z^2 is 1 on geometric average over the shot counts ``shots``
-    (support drawn from the task, the rest queried, ``draws`` splits per task). Every predictive
-    variance scales by c and z^2 by 1 / c, so c = exp(mean log z^2) closes it; the posterior mean,
+    (support drawn from the task, the rest queried, ``draws`` splits per task). The posterior mean,
     and with it the adaptation, is unchanged (scaling the two apart was tried: on held-out
-    materials it bought z^2 with a noise so large that support hardly moved the mean). Returns
-    the z^2 and parameters before and after."""
+    materials it bought z^2 with a noise so large that support hardly moved the mean).
+
+    ``space`` ``target``: z^2 of the model's own Gaussian (on the transformed volume); every
+    predictive variance scales by c and z^2 by 1 / c, so c = exp(mean log z^2) closes it.
+    ``volume``: z^2 in m^3 of the mean and std deployment reports (``InputScaling.from_target``;
+    for a sqrt target not a plain scaling), c the closest of ``SPREAD_FACTORS``; needs the tasks'
+    fold means (``ResidualTask.prior``). Returns the z^2 and parameters before and after."""
     if not residuals:
         raise ModelError("no held-out residual tasks to match the spread on: raise calibration_fraction")
     gp = model.gp
@@ -238,14 +288,36 @@ def match_spread(
                     task_splits.append((k, perm[:k], perm[k:]))
         splits.append(task_splits)
     os0, noise0 = float(gp.outputscale.detach()), float(gp.noise.detach())
-    before = held_out_z2(corr, rs, os0, noise0, splits)
-    c = math.exp(float(np.mean([math.log(v) for v in before.values()])))
+    if space == "target":
+        before = held_out_z2(corr, rs, os0, noise0, splits)
+        c = math.exp(float(np.mean([math.log(v) for v in before.values()])))
+        after = {k: v / c for k, v in before.items()}  # every variance scaled by c: z^2 by 1 / c
+    elif space == "volume":
+        if any(rt.prior is None for rt in residuals):
+            raise ModelError("spread_fit z2-volume needs the residual tasks' fold means (ResidualTask.prior)")
+        posteriors = [
+            split_posteriors(cr, r, os0, noise0, sp) for cr, r, sp in zip(corr, rs, splits, strict=True)
+        ]
+        priors = [rt.prior.numpy().astype(np.float64) for rt in residuals]
+        targets = [p + r for p, r in zip(priors, rs, strict=True)]
+
+        def z2_at(factor: float) -> dict[int, float]:
+            return volume_z2(posteriors, priors, targets, model.scaling, factor)
+
+        def log_gap(factor: float) -> float:
+            return abs(float(np.mean([math.log(v) for v in z2_at(factor).values()])))
+
+        before = z2_at(1.0)
+        c = float(min(SPREAD_FACTORS, key=log_gap))
+        after = z2_at(c)
+    else:
+        raise ModelError(f"match_spread space must be target | volume, got {space!r}")
     with torch.no_grad():
         gp.covar.outputscale = os0 * c
         gp.likelihood.noise = noise0 * c
-    after = {k: v / c for k, v in before.items()}  # every variance scaled by c: z^2 by 1 / c
     return {
         "tasks": len(residuals),
+        "space": space,
         "factor": c,
         "before": {"outputscale": os0, "noise": noise0, "z2": {str(k): v for k, v in before.items()}},
         "after": {
@@ -325,8 +397,10 @@ def train_codega(
     report["kernel"] = fit_kernel(model, train_res, cfg)
     if held_out:
         report["calibration"] = calibrate_gp(model, calib_res)
-        if cfg.spread_fit == "z2":
-            report["spread"] = match_spread(model, calib_res, seed=cfg.seed)
+        if cfg.spread_fit in SPREAD_SPACES:
+            report["spread"] = match_spread(
+                model, calib_res, seed=cfg.seed, space=SPREAD_SPACES[cfg.spread_fit]
+            )
     report["residual_tasks"] = len(train_res) + len(calib_res)
     model.eval()
     return model, report

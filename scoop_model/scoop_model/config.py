@@ -16,6 +16,7 @@ FLOAT_RANGES = {
     "lr_dkmt": (0.0, 1.0),
     "lr_cnp": (0.0, 1.0),
     "val_fraction": (0.0, 0.5),
+    "hue_jitter": (0.0, 0.5),
 }
 # Fractions in [low, high) (0 switches the step off).
 FRACTION_RANGES = {
@@ -38,7 +39,7 @@ INT_RANGES = {
 CHOICES = {
     "kernel_design": ("final", "fold-average"),
     "volume_transform": VOLUME_TRANSFORMS,
-    "spread_fit": ("z2", "nlml"),
+    "spread_fit": ("z2", "z2-volume", "nlml"),
     "val_split": ("scoops", "terrains"),
 }
 
@@ -78,7 +79,8 @@ class TrainConfig:
     noise are then fitted by marginal likelihood on their residual tasks (0: no such step);
     ``spread_fit`` ``z2`` (ours) then scales both by one factor so that the held-out query
     residuals' mean z^2 is 1 on average over 0 and 10 shots (``codega.match_spread``; the
-    posterior mean is unchanged), ``nlml`` keeps the marginal fit.
+    posterior mean is unchanged) on the model's own target, ``z2-volume`` the same in m^3 (the mean
+    and std deployment reports), ``nlml`` keeps the marginal fit.
     ``patience_mean`` (ours; the paper's 5 is ``patience``) early-stops every deep-mean fit.
     ``patience_kernel`` (ours, 15; the paper's 5 is ``patience``, which DKMT and the CNP keep)
     early-stops CoDeGa's kernel head on its training NLL: that loss sits on a plateau near 1.30
@@ -88,6 +90,9 @@ class TrainConfig:
     ``val_split`` (ours): the deep mean's validation share ``val_fraction`` is drawn as scoops
     (the paper's 10 % of the samples) or as whole terrains (``terrains``: early stopping then
     measures the fit on terrains it never saw, as deployment meets them).
+    ``hue_jitter`` (ours; the paper names the augmentation, not its size): the largest hue
+    rotation of the deep mean's colour augmentation, a fraction of a full turn (0.05 = +-18 deg,
+    0.5 = any hue).
     ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
     square root of the volume (``features.InputScaling``).
 
@@ -117,6 +122,7 @@ class TrainConfig:
     calibration_fraction: float = 0.2
     spread_fit: str = CHOICES["spread_fit"][0]
     val_split: str = CHOICES["val_split"][0]
+    hue_jitter: float = 0.05
     progress: bool = True
 
     def __post_init__(self) -> None:

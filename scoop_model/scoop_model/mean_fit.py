@@ -81,7 +81,7 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
         total = 0.0
         for i in range(0, len(order), cfg.batch_size):
             idx = torch.as_tensor(order[i : i + cfg.batch_size])
-            xb = augment_mean(x[idx], gen)
+            xb = augment_mean(x[idx], gen, cfg.hue_jitter)
             pred = model.mean(model.encode(xb), a[idx])
             loss = torch.mean((pred - y[idx]) ** 2)
             opt.zero_grad()

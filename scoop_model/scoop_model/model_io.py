@@ -32,7 +32,8 @@ def model_paths(path: str | os.PathLike) -> tuple[Path, Path]:
     p = Path(path)
     if p.suffix in (".json", ".safetensors"):
         p = p.with_suffix("")
-    return p.with_suffix(".json"), p.with_suffix(".safetensors")
+    # appended, not with_suffix: a stem may hold a dot of its own (scoop_sweep's hue-jitter-0.5)
+    return p.with_name(p.name + ".json"), p.with_name(p.name + ".safetensors")
 
 
 def versions() -> dict:

@@ -53,6 +53,10 @@ HYPER_PARAMETERS = {
         "how the deep mean's validation share is drawn: 'scoops' (the paper's random samples) or "
         "'terrains' (whole terrains, at least one: the fit on terrains it never saw)",
     ),
+    "hue_jitter": (
+        float,
+        "largest hue rotation of the deep mean's colour augmentation, a fraction of a turn (0.05 = +-18 deg)",
+    ),
     "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
     "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
     "max_epochs_cnp": (int, "epoch cap of the CNP"),
@@ -76,7 +80,8 @@ HYPER_PARAMETERS = {
     "spread_fit": (
         str,
         "CoDeGa: after that fit, 'z2' scales outputscale and noise by one factor so the held-out query "
-        "residuals' mean z^2 is 1 on average over 0 and 10 shots; 'nlml' keeps the marginal fit",
+        "residuals' mean z^2 is 1 on average over 0 and 10 shots (on the model's target); 'z2-volume' "
+        "the same in m^3; 'nlml' keeps the marginal fit",
     ),
 }
 

@@ -4,6 +4,9 @@ scoop_evaluate."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -301,3 +304,43 @@ def test_the_kernel_head_early_stops_by_its_own_patience_not_the_baselines():
 
     short, long_ = epochs(patience_kernel=2, patience=30), epochs(patience_kernel=30, patience=2)
     assert short < long_ and long_ >= 30
+
+
+def test_match_spread_in_volume_brings_the_m3_z2_to_one():
+    """A sqrt-target model: residuals from a GP with outputscale 2 and noise 0.3 around a fold mean,
+    the model 4x too narrow. ``z2-volume`` picks the factor on the m^3 z^2 that deployment's mean
+    and std give (not a plain scaling of the target's), brings that z^2 near 1 at 0 and 10 shots,
+    keeps the posterior mean, and needs the tasks' fold means."""
+    torch.manual_seed(0)
+    scaling = InputScaling(volume_transform="sqrt", volume_mean=8e-3, volume_std=3e-3)
+    model = DeepGP(Architecture(), scaling).eval()
+    with torch.no_grad():
+        model.gp.covar.base_kernel.lengthscale = 0.2 * model.gp.covar.base_kernel.lengthscale
+    truth = RBFGP()
+    truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
+    truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
+    gen = torch.Generator().manual_seed(4)
+    tasks = []
+    for i in range(20):
+        feats = torch.randn(60, 64, generator=gen).abs()
+        actions = torch.randn(60, 2, generator=gen)
+        with torch.no_grad():
+            cov = truth.train_covariance(model.kernel_head(feats, actions))
+        r = torch.linalg.cholesky(cov) @ torch.randn(60, generator=gen, dtype=torch.float64)
+        prior = torch.full((60,), 1.0, dtype=torch.float64) + 0.5 * torch.randn(
+            60, generator=gen, dtype=torch.float64
+        )
+        tasks.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r, prior))
+    model.gp.covar.outputscale, model.gp.likelihood.noise = 0.5, 0.075
+    report = codega.match_spread(model, tasks, space="volume")
+    assert report["space"] == "volume" and report["before"]["z2"]["0"] > 2.0
+    after = report["after"]
+    assert math.exp(np.mean([math.log(v) for v in after["z2"].values()])) == pytest.approx(1.0, abs=0.1)
+    assert after["outputscale"] / after["noise"] == pytest.approx(0.5 / 0.075)
+    target = DeepGP(Architecture(), scaling).eval()
+    target.load_state_dict(model.state_dict())
+    target.gp.covar.outputscale, target.gp.likelihood.noise = 0.5, 0.075
+    assert codega.match_spread(target, tasks)["factor"] != pytest.approx(report["factor"], rel=0.05)
+    no_prior = [dataclasses.replace(t, prior=None) for t in tasks]
+    with pytest.raises(ModelError, match="fold means"):
+        codega.match_spread(model, no_prior, space="volume")

@@ -98,3 +98,15 @@ def test_scoop_evaluate_refuses_bad_values(flags, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--data", "d", "--models", "m", "--out", str(tmp_path / "o"), *flags])
     assert exit_.value.code == 2 and "argument " + flags[0] in capsys.readouterr().err
+
+
+def test_a_model_stem_with_a_dot_of_its_own_keeps_it(tmp_path):
+    """scoop_sweep names a grid point's model ``codega_s0_hue-jitter-0.5``: its files keep the 0.5."""
+    stem = tmp_path / "codega_s0_hue-jitter-0.5"
+    header = save_tiny(stem)
+    assert model_paths(stem) == (
+        tmp_path / "codega_s0_hue-jitter-0.5.json",
+        tmp_path / "codega_s0_hue-jitter-0.5.safetensors",
+    )
+    assert model_paths(header) == model_paths(stem) and header.is_file() and model_paths(stem)[1].is_file()
+    assert load_one_model(str(stem)) is not None
