@@ -45,7 +45,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -64,7 +64,7 @@ from scoop_model.scoring_node import default_model_path
 from scoop_model.terrain_plans import MIN_SCOOPABLE_B
 from scoop_planner.action_grid import deployment_grid
 from scoop_planner.decision import POLICIES
-from scoop_planner.mission import Mission, validate_goal
+from scoop_planner.mission import Attempt, Mission, validate_goal
 from scoop_sim import numeric_profile
 from scoop_sim.sim import ScoopSim
 
@@ -98,6 +98,10 @@ class Trial:
     best_volume: float
     code: str
     wall_s: float
+    # Every attempt in order: the action (tray frame, m / rad, stiffness 0 soft / 1 hard), the
+    # policy's predicted mean / std (m^3), its acquisition value and rank, the volume
+    # measured (m^3) and the outcome code. Empty in trial files written before they were kept.
+    scoops: list[dict] = field(default_factory=list)
 
 
 def load_scorer(model_path: str, greedy_model_path: str):
@@ -411,10 +415,34 @@ class ClosedLoopRunner:
             result.best_volume,
             result.code.name,
             time.perf_counter() - t0,
+            [scoop_row(a) for a in result.attempts],
         )
         volumes = " ".join(f"{a.volume * 1e6:.0f}" for a in result.attempts)
         # '_volumes' only feeds the log line; the file holds the Trial.
         return {**asdict(trial), "_volumes": volumes}
+
+
+def scoop_row(a: Attempt) -> dict:
+    """One attempt of a trial as its file keeps it (``Trial.scoops``); no prediction is None."""
+
+    def number(v: float) -> float | None:
+        return None if math.isnan(v) else float(v)
+
+    act = a.action
+    return {
+        "attempt": int(a.attempt),
+        "x": float(act.x),
+        "y": float(act.y),
+        "yaw": float(act.yaw),
+        "depth": float(act.depth),
+        "stiffness": int(act.stiffness),
+        "predicted_mean": number(a.predicted_mean),
+        "predicted_std": number(a.predicted_std),
+        "acquisition": number(a.acquisition),
+        "rank": int(a.rank),
+        "volume": float(a.volume),
+        "code": a.error_code.name,
+    }
 
 
 def _read(path: Path) -> dict:

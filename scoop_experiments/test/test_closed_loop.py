@@ -21,6 +21,12 @@ def test_closed_loop_writes_results_and_resumes(tmp_path) -> None:
     (trial,) = first["trials"]
     assert trial["policy"] == "vol-max" and 1 <= trial["attempts"] <= 2
     assert trial["success"] == (trial["best_volume"] >= trial["threshold"])
+    # every attempt is kept: its action, what the policy scored it and the volume it gave
+    assert [s["attempt"] for s in trial["scoops"]] == list(range(1, trial["attempts"] + 1))
+    assert max(s["volume"] for s in trial["scoops"]) == pytest.approx(trial["best_volume"])
+    for s in trial["scoops"]:
+        assert s["stiffness"] in (0, 1) and s["depth"] > 0 and s["code"] == "SUCCESS"
+        assert isinstance(s["acquisition"], float) and -0.3 < s["x"] < 0.3
     summary = first["summary"]["vol-max"]
     assert summary["trials"] == 1 and summary["avg_attempts"] == (
         trial["attempts"] if trial["success"] else 2
