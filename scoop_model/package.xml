@@ -19,6 +19,7 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-pyarrow</exec_depend>
   <exec_depend>python3-safetensors</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
 

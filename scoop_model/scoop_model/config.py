@@ -21,6 +21,7 @@ FLOAT_RANGES = {
 # Fractions in [low, high) (0 switches the step off).
 FRACTION_RANGES = {
     "calibration_fraction": (0.0, 0.5),
+    "feature_dropout": (0.0, 0.95),
 }
 INT_RANGES = {
     "seed": (0, 2**32 - 1),
@@ -93,6 +94,9 @@ class TrainConfig:
     ``hue_jitter`` (ours; the paper names the augmentation, not its size): the largest hue
     rotation of the deep mean's colour augmentation, a fraction of a full turn (0.05 = +-18 deg,
     0.5 = any hue).
+    ``feature_dropout`` (ours): dropout on the CNN features before the deep mean's head while it
+    trains (0: none), so that the head learns to predict from the action with part of what the
+    patch shows missing.
     ``volume_transform`` (ours; the paper models the volume): ``sqrt`` trains every method on the
     square root of the volume (``features.InputScaling``).
 
@@ -123,6 +127,7 @@ class TrainConfig:
     spread_fit: str = CHOICES["spread_fit"][0]
     val_split: str = CHOICES["val_split"][0]
     hue_jitter: float = 0.05
+    feature_dropout: float = 0.0
     progress: bool = True
 
     def __post_init__(self) -> None:

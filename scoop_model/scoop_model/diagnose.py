@@ -16,7 +16,8 @@ On a database (normally the test database) and one model it measures:
   only by ranking them high);
 - **rank** of the best B-reaching action (the highest-ranked remaining action whose recorded
   volume reaches B) after k scoops of the Table II trial; null where the trial ended sooner;
-- **deep mean fit**: MSE / MAE / bias of the deep mean (no support) per material;
+- **deep mean fit**: MSE / MAE / bias of the deep mean (no support) per material, and per terrain
+  what moves it more, the scoop depth or the patch (``depth_vs_patch``);
 - **headroom**: Table II attempts (``scoop_evaluate``'s protocol) of greedy on the deep mean,
   of the model, of a *material oracle* (a GP on the deep mean's residuals whose kernel is
   sigma^2 times an ARD RBF over the scoop's depth and stiffness when two scoops met the same
@@ -26,7 +27,10 @@ On a database (normally the test database) and one model it measures:
   fitted by marginal likelihood on the terrain's own scoops) and of a *spatial oracle* (an ARD RBF over the
   scoop's tray x, y, depth and stiffness whose hyper-parameters are fitted on the terrain's
   own scoops). The oracles see facts no model has, so their attempts bound what any
-  adaptation of this deep mean could gain on this database.
+  adaptation of this deep mean could gain on this database. Two referees that use no model
+  stand beside them: *deepest-first* (the recorded scoops deepest first, hard before soft at
+  equal depth, as Vol-Max prefers the stiff controller) and *random* (its expected attempts,
+  (n + 1) / (b + 1) for b of the n scoops reaching B, drawn without replacement).
 
 The oracles need the optional per-scoop columns ``scoop_material`` and ``tray_x`` / ``tray_y``
 (written by this repository's ``scoop_collect``; the published dataset lacks them); without them
@@ -48,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.stats import spearmanr
 
 from scoop_model.cli_args import int_in
 from scoop_model.dataset import load_tasks, spec_from_json
@@ -65,6 +70,7 @@ from scoop_model.tasks import Task
 
 CALIBRATION_SHOTS = (0, 1, 3, 5, 10)
 ORACLE_POLICIES = ("material-oracle", "material-oracle (mean)", "spatial-oracle", "spatial-oracle (mean)")
+REFEREE_POLICIES = ("deepest-first", "random (expected)")  # no model: what a learned policy must beat
 RANK_SHOTS = (0, 1, 3, 5, 10)
 SIMILARITY_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0 + 1e-9)
 MAX_PAIR_SCOOPS = 2000  # scoops used for the across-terrain kernel pairs (memory ~ n^2)
@@ -425,6 +431,51 @@ def fit_report(
     return out
 
 
+def depth_vs_patch(model: LoadedModel, tasks: list[Task], feats: list[torch.Tensor]) -> dict:
+    """Per terrain, what moves the deep mean more: the action or the patch (cm^3).
+
+    ``depth_effect``: the mean over the terrain's patches of the prediction for the database's
+    deepest minus its shallowest scoop depth (hard); ``patch_spread``: at the middle depth (hard)
+    the 90th minus the 10th percentile of the predictions across the terrain's patches; and the
+    within-terrain Spearman correlations with the recorded volume of the deep mean and of the
+    scoop depth alone. A patch spread above the depth effect on a terrain where depth ranks
+    better than the mean is a deep mean led by how the patch looks."""
+    depths = np.concatenate([t.depth for t in tasks])
+    shallow, deep = float(depths.min()), float(depths.max())
+    out = {}
+    for t, f in zip(tasks, feats, strict=True):
+        n = len(t)
+        empty = np.zeros(0, dtype=np.int64)
+
+        def at(depth: float, t=t, f=f, n=n, empty=empty) -> np.ndarray:
+            mean, _ = model.predict(
+                f,
+                np.full(n, depth),
+                np.ones(n, dtype=np.uint8),
+                f[:0],
+                t.depth[empty],
+                t.stiffness[empty],
+                np.zeros(0),
+            )
+            return CM3 * np.asarray(mean, dtype=np.float64)
+
+        mid = at(0.5 * (shallow + deep))
+        mean = deep_mean(model, t, f)
+
+        def rho(x: np.ndarray, volume: np.ndarray = t.volume) -> float | None:
+            if np.ptp(x) == 0 or np.ptp(volume) == 0:
+                return None
+            return float(spearmanr(x, volume).statistic)
+
+        out[t.name] = {
+            "depth_effect_cm3": float(np.mean(at(deep) - at(shallow))),
+            "patch_spread_cm3": float(np.percentile(mid, 90) - np.percentile(mid, 10)),
+            "rank_correlation_mean": rho(mean),
+            "rank_correlation_depth": rho(np.asarray(t.depth, dtype=np.float64)),
+        }
+    return out
+
+
 def trial(predictor, task: Task, gamma: float = GAMMA) -> tuple[int, dict[str, int | None]]:
     """Table II attempts of one predictor on one task (UCB weight ``gamma``) and the rank (1 = best)
     of the best B-reaching action before each of the ``RANK_SHOTS`` scoops (None where the trial ended)."""
@@ -485,6 +536,7 @@ def diagnose(model: LoadedModel, tasks: list[Task], draws: int = 10, seed: int =
     )
     report["calibration"] = calibration(model, tasks, feats, draws, seed)
     report["deep_mean_fit"] = fit_report(tasks, means, labels, scale)
+    report["depth_vs_patch"] = depth_vs_patch(model, tasks, feats)
     report["headroom"] = headroom(model, tasks, feats, means, residuals, labels, scale)
     return report
 
@@ -498,7 +550,8 @@ def headroom(
     labels: list[list[str | None]],
     scale: float,
 ) -> dict:
-    """Table II attempts and ranks of greedy, the model and the two oracle kernels."""
+    """Table II attempts and ranks of greedy, the model, the two oracle kernels and the two
+    model-free referees (``REFEREE_POLICIES``)."""
     missing = oracle_facts_missing(tasks)
     deploy = [i for i, t in enumerate(tasks) if not deployment_excluded(t)]
     out: dict = {"terrains": [tasks[i].name for i in deploy], "policies": {}}
@@ -513,13 +566,20 @@ def headroom(
     policies: dict[str, list] = {"greedy": [], "model": []}
     if not missing:
         policies.update({name: [] for name in ORACLE_POLICIES})
+    policies.update({name: [] for name in REFEREE_POLICIES})
     for i in deploy:
         t, f, m = tasks[i], feats[i], means[i]
         n = len(t)
         runs = {
             "greedy": TaskGP(t, m, np.zeros((n, n)), 1.0, scale, adaptive=False),
             "model": _ModelOnTask(model, f),
+            "deepest-first": TaskGP(t, deepest_first_score(t), np.zeros((n, n)), 1.0, scale, adaptive=False),
         }
+        reaching = int(np.sum(t.volume >= deployment_threshold(t)))
+        expected = (n + 1) / (reaching + 1)
+        policies["random (expected)"].append(
+            {"terrain": t.name, "attempts": expected, "ranks": dict.fromkeys(map(str, RANK_SHOTS))}
+        )
         if not missing:
             xa = action_inputs_of(t)
             m_ls, sigma2, noise = fit_material_oracle([xa], [labels[i]], [residuals[i]])
@@ -547,12 +607,17 @@ def headroom(
         att = [r["attempts"] for r in rows]
         out["policies"][name] = {
             "avg_attempts": float(np.mean(att)) if att else None,
-            "max_attempts": int(np.max(att)) if att else None,
+            "max_attempts": max(att) if att else None,
             "vs_greedy": float(np.mean(att)) / greedy_avg if att and greedy_avg > 0 else None,
             "median_rank": {str(k): _median([r["ranks"][str(k)] for r in rows]) for k in RANK_SHOTS},
             "per_terrain": rows,
         }
     return out
+
+
+def deepest_first_score(task: Task) -> np.ndarray:
+    """(N,) a score that ranks the task's scoops deepest first, hard before soft at one depth."""
+    return np.asarray(task.depth, dtype=np.float64) + 1e-9 * np.asarray(task.stiffness, dtype=np.float64)
 
 
 def _median(values: list[int | None]) -> float | None:
@@ -620,11 +685,21 @@ def text_report(report: dict) -> str:
         lines.append(
             f"  {name:30s} {f['scoops']:6d}  {f['mse_normalised']:9.3f}  {f['mae_cm3']:8.1f}  {f['bias_cm3']:9.1f}"
         )
+    lines += [
+        "",
+        "What moves the deep mean (cm^3; hard scoops): the depth, or the patch",
+        "  terrain                                      depth effect  patch spread  rank corr. mean / depth",
+    ]
+    for name, d in report["depth_vs_patch"].items():
+        lines.append(
+            f"  {name[:44]:44s} {d['depth_effect_cm3']:12.1f}  {d['patch_spread_cm3']:12.1f}  "
+            f"{_fmt(d['rank_correlation_mean'], '+.2f')} / {_fmt(d['rank_correlation_depth'], '+.2f')}"
+        )
     h = report["headroom"]
     lines += [
         "",
         f"Headroom: Table II attempts on {len(h['terrains'])} terrains (UCB gamma {GAMMA:g}; greedy on the deep mean; "
-        "(mean): the oracle's posterior mean, gamma 0)",
+        "(mean): the oracle's posterior mean, gamma 0; deepest-first and random use no model)",
         "  policy            avg   max  vs greedy  median rank of best B-reaching action after "
         + "/".join(str(k) for k in RANK_SHOTS)
         + " scoops",
@@ -632,7 +707,7 @@ def text_report(report: dict) -> str:
     for name, p in h["policies"].items():
         ranks = "/".join(_fmt(p["median_rank"][str(k)], ".0f") for k in RANK_SHOTS)
         lines.append(
-            f"  {name:16s} {_fmt(p['avg_attempts'], '5.1f')} {_fmt(p['max_attempts'], '5d')}  "
+            f"  {name:16s} {_fmt(p['avg_attempts'], '5.1f')} {_fmt(p['max_attempts'], '5.0f')}  "
             f"{_fmt(p['vs_greedy'], '9.2f')}  {ranks}"
         )
     for name in ("material_oracle_fit", "spatial_oracle_fit"):

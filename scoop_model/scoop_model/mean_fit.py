@@ -60,7 +60,8 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
     10 % of the samples (cfg.val_fraction) are held out, drawn as scoops or as whole terrains
     (cfg.val_split, ``validation_rows``); training stops when the validation MSE has not
     improved for cfg.patience_mean epochs and the best weights are restored.
-    Augmentation: vertical flip, hue jitter, depth noise. Returns the history and the best
+    Augmentation: vertical flip, hue jitter, depth noise; cfg.feature_dropout on the CNN features
+    (training only). Returns the history and the best
     validation MSE (normalised units).
     """
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -82,7 +83,10 @@ def fit_mean(model: nn.Module, tasks: list[Task], cfg: TrainConfig, desc: str = 
         for i in range(0, len(order), cfg.batch_size):
             idx = torch.as_tensor(order[i : i + cfg.batch_size])
             xb = augment_mean(x[idx], gen, cfg.hue_jitter)
-            pred = model.mean(model.encode(xb), a[idx])
+            feats = model.encode(xb)
+            if cfg.feature_dropout > 0.0:
+                feats = nn.functional.dropout(feats, cfg.feature_dropout, training=True)
+            pred = model.mean(feats, a[idx])
             loss = torch.mean((pred - y[idx]) ** 2)
             opt.zero_grad()
             loss.backward()

@@ -57,6 +57,10 @@ HYPER_PARAMETERS = {
         float,
         "largest hue rotation of the deep mean's colour augmentation, a fraction of a turn (0.05 = +-18 deg)",
     ),
+    "feature_dropout": (
+        float,
+        "dropout on the CNN features before the deep mean's head while it trains (0 = none, ours)",
+    ),
     "max_epochs_mean": (int, "epoch cap of each deep mean fit"),
     "max_epochs_kernel": (int, "epoch cap of the kernel (CoDeGa) or of DKMT"),
     "max_epochs_cnp": (int, "epoch cap of the CNP"),

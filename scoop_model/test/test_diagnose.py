@@ -128,7 +128,8 @@ def test_report_on_a_synthetic_database_where_residuals_follow_the_material(
     report = json.loads(out.read_text())
     assert "Headroom" in printed and "material-oracle" in printed
     policies = report["headroom"]["policies"]
-    assert set(policies) == {"greedy", "model", *diagnose.ORACLE_POLICIES}
+    assert set(policies) == {"greedy", "model", *diagnose.ORACLE_POLICIES, *diagnose.REFEREE_POLICIES}
+    assert "deepest-first" in printed and "random (expected)" in printed
     # The deep mean is wrong per material here, so knowing the material must pay, by UCB or greedily.
     assert policies["material-oracle"]["avg_attempts"] < policies["greedy"]["avg_attempts"]
     assert policies["material-oracle (mean)"]["avg_attempts"] < policies["greedy"]["avg_attempts"]
@@ -138,11 +139,45 @@ def test_report_on_a_synthetic_database_where_residuals_follow_the_material(
     assert [r["attempts"] for r in policies["model"]["per_terrain"]] == [
         evaluate.deployment_attempts(m, t) for t in deployed
     ]
+    # the referees: deepest-first is the trial of that fixed order, random its closed-form expectation
+    for t, row, rnd in zip(
+        deployed,
+        policies["deepest-first"]["per_terrain"],
+        policies["random (expected)"]["per_terrain"],
+        strict=True,
+    ):
+        order = np.lexsort((-t.stiffness, -t.depth))  # deepest first, hard first at one depth
+        first = int(np.flatnonzero(t.volume[order] >= evaluate.deployment_threshold(t))[0]) + 1
+        assert row["attempts"] == first
+        b = int(np.sum(t.volume >= evaluate.deployment_threshold(t)))
+        assert rnd["attempts"] == pytest.approx((len(t) + 1) / (b + 1))
     for k in diagnose.CALIBRATION_SHOTS:
         c = report["calibration"][str(k)]
         assert c["mean_z2"] > 0 and 0 <= c["top5_within_2std"] <= 1
         assert c["target_mean_z2"] > 0 and 0 <= c["target_top5_within_2std"] <= c["target_within_2std"] + 0.5
     assert "each terrain's own volume mean +- 2 std holds" in printed
+    moves = report["depth_vs_patch"]
+    assert set(moves) == {t.name for t in tasks} and "What moves the deep mean" in printed
+    for t in tasks:
+        d = moves[t.name]
+        assert d["patch_spread_cm3"] >= 0
+        assert all(
+            r is None or -1 <= r <= 1 for r in (d["rank_correlation_mean"], d["rank_correlation_depth"])
+        )
+    # the depth effect is the model's own prediction, deepest minus shallowest hard scoop
+    t, n = tasks[0], len(tasks[0])
+    lo, hi = (
+        float(np.concatenate([x.depth for x in tasks]).min()),
+        float(np.concatenate([x.depth for x in tasks]).max()),
+    )
+    f = m.encode(t.patches)
+    none = np.zeros(0, dtype=np.int64)
+
+    def at(depth: float) -> np.ndarray:
+        hard = np.ones(n, dtype=np.uint8)
+        return m.predict(f, np.full(n, depth), hard, f[:0], t.depth[none], t.stiffness[none], np.zeros(0))[0]
+
+    assert moves[t.name]["depth_effect_cm3"] == pytest.approx(1e6 * float(np.mean(at(hi) - at(lo))))
     fit = report["deep_mean_fit"]
     assert fit["all"]["scoops"] == sum(len(t) for t in tasks)
     assert {"Rock", "Slate", "Cardboard Sheet"} <= set(fit)
