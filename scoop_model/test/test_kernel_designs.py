@@ -21,6 +21,23 @@ from scoop_model.scoring import Scorer, ScoreRequest
 from scoop_model.train import parser, scaling_for
 
 
+def gp_residual_tasks(
+    model: DeepGP, truth: RBFGP, gen: torch.Generator, tasks: int, n: int, with_prior: bool = False
+) -> list:
+    """``tasks`` residual tasks of ``n`` scoops whose residuals are drawn from ``truth`` on the
+    model's kernel-head latents of random features; ``with_prior``: a fold mean around 1 as well."""
+    out = []
+    for i in range(tasks):
+        feats = torch.randn(n, 64, generator=gen).abs()
+        actions = torch.randn(n, 2, generator=gen)
+        with torch.no_grad():
+            cov = truth.train_covariance(model.kernel_head(feats, actions))
+        r = torch.linalg.cholesky(cov) @ torch.randn(n, generator=gen, dtype=torch.float64)
+        prior = 1.0 + 0.5 * torch.randn(n, generator=gen, dtype=torch.float64) if with_prior else None
+        out.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r, prior))
+    return out
+
+
 @pytest.fixture(scope="module", autouse=True)
 def one_thread():
     """One torch thread here whatever earlier tests set (scoop_train --threads changes it): the
@@ -142,16 +159,7 @@ def test_calibration_recovers_outputscale_and_noise_on_held_out_tasks():
     truth = RBFGP()
     truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
     truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
-    gen = torch.Generator().manual_seed(1)
-    tasks = []
-    for i in range(20):
-        feats = torch.randn(40, 64, generator=gen).abs()
-        actions = torch.randn(40, 2, generator=gen)
-        with torch.no_grad():
-            cov = truth.train_covariance(model.kernel_head(feats, actions))
-        chol = torch.linalg.cholesky(cov)
-        r = chol @ torch.randn(40, generator=gen, dtype=torch.float64)
-        tasks.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r))
+    tasks = gp_residual_tasks(model, truth, torch.Generator().manual_seed(1), 20, 40)
     report = codega.calibrate_gp(model, tasks)
     assert report["after"]["nll"] < report["before"]["nll"]
     assert report["after"]["outputscale"] == pytest.approx(2.0, rel=0.25)
@@ -242,19 +250,7 @@ def test_match_spread_brings_held_out_z2_to_one_and_keeps_the_posterior_mean():
     truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
     truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
     gen = torch.Generator().manual_seed(2)
-
-    def tasks(n: int) -> list:
-        out = []
-        for i in range(n):
-            feats = torch.randn(60, 64, generator=gen).abs()
-            actions = torch.randn(60, 2, generator=gen)
-            with torch.no_grad():
-                cov = truth.train_covariance(model.kernel_head(feats, actions))
-            r = torch.linalg.cholesky(cov) @ torch.randn(60, generator=gen, dtype=torch.float64)
-            out.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r))
-        return out
-
-    fit, held = tasks(20), tasks(20)
+    fit, held = gp_residual_tasks(model, truth, gen, 20, 60), gp_residual_tasks(model, truth, gen, 20, 60)
     model.gp.covar.outputscale, model.gp.likelihood.noise = 0.5, 0.075
     report = codega.match_spread(model, fit)
     assert report["before"]["z2"]["0"] > 3.0
@@ -319,18 +315,7 @@ def test_match_spread_in_volume_brings_the_m3_z2_to_one():
     truth = RBFGP()
     truth.covar.outputscale, truth.likelihood.noise = 2.0, 0.3
     truth.covar.base_kernel.lengthscale = model.gp.covar.base_kernel.lengthscale.detach()
-    gen = torch.Generator().manual_seed(4)
-    tasks = []
-    for i in range(20):
-        feats = torch.randn(60, 64, generator=gen).abs()
-        actions = torch.randn(60, 2, generator=gen)
-        with torch.no_grad():
-            cov = truth.train_covariance(model.kernel_head(feats, actions))
-        r = torch.linalg.cholesky(cov) @ torch.randn(60, generator=gen, dtype=torch.float64)
-        prior = torch.full((60,), 1.0, dtype=torch.float64) + 0.5 * torch.randn(
-            60, generator=gen, dtype=torch.float64
-        )
-        tasks.append(codega.ResidualTask(f"t{i}", 0, feats, feats, actions, r, prior))
+    tasks = gp_residual_tasks(model, truth, torch.Generator().manual_seed(4), 20, 60, with_prior=True)
     model.gp.covar.outputscale, model.gp.likelihood.noise = 0.5, 0.075
     report = codega.match_spread(model, tasks, space="volume")
     assert report["space"] == "volume" and report["before"]["z2"]["0"] > 2.0
