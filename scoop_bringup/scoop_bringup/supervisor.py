@@ -220,23 +220,40 @@ class Supervisor:
         """
         failed = False
         while (stop_event is None or not stop_event.is_set()) and not self._stopping.is_set():
-            for proc in self.poll(wait_logs=False):
-                if proc.popen.returncode not in (0, -signal.SIGINT):
-                    failed = True
-                if self._schedule_respawn(proc):
-                    continue
-                if proc.spec.required:
-                    self.ended_by = f"required node {proc.label} exited"
-                    self.log(f"[launch] {self.ended_by}: stopping the graph")
-                    return 1
+            bad, required = self._react(self.poll(wait_logs=False))
+            failed = failed or bad
+            if required:
+                return 1
             self._respawn_due()
             if not self._respawn_at and all(not p.alive() for p in self.processes.values()):
-                for proc in self.poll():  # the ones whose last log lines were still on their way
-                    failed = failed or proc.popen.returncode not in (0, -signal.SIGINT)
+                # The exits not reported yet (their last log lines were still on their way) get the
+                # same treatment: a respawning node among them is restarted, not given up (CI: a
+                # node killed while its log pipe drained was reported here and left down).
+                bad, required = self._react(self.poll())
+                failed = failed or bad
+                if required:
+                    return 1
+                if self._respawn_at:
+                    continue
                 self.log("[launch] every node has exited")
                 return 1 if failed else 0
             time.sleep(period)
         return 1 if failed else 0
+
+    def _react(self, exited: list[NodeProcess]) -> tuple[bool, bool]:
+        """Respawn or give up the nodes just reported exited: (one failed, a required one exited
+        for good, which ends the graph)."""
+        failed = False
+        for proc in exited:
+            if proc.popen.returncode not in (0, -signal.SIGINT):
+                failed = True
+            if self._schedule_respawn(proc):
+                continue
+            if proc.spec.required:
+                self.ended_by = f"required node {proc.label} exited"
+                self.log(f"[launch] {self.ended_by}: stopping the graph")
+                return failed, True
+        return failed, False
 
     def _schedule_respawn(self, proc: NodeProcess) -> bool:
         """Schedule a respawning node's restart; False when it stays down (no respawn, or spent)."""

@@ -179,6 +179,38 @@ def test_a_respawning_node_is_restarted_until_max_restarts(tmp_path, ros_domain_
     assert not sup.processes["phoenix"].alive()
 
 
+def test_a_respawning_node_killed_while_its_log_pipe_drains_is_restarted(monkeypatch):
+    """CI: a respawning node was SIGKILLed while its log pipe was still open; its exit was first
+    held back for the last log lines, then reported by the all-exited check, which left it down
+    and ended the graph. Here a process outside the node's group holds the pipe 1.5 s."""
+    import scoop_bringup.supervisor as supervisor_module
+    from scoop_bringup.graph_spec import NodeSpec
+
+    monkeypatch.setattr(
+        supervisor_module,
+        "command_line",
+        lambda spec, inline=None: ["sh", "-c", "setsid sleep 1.5 & exec sleep 30"],
+    )
+    lines: list[str] = []
+    spec = NodeSpec("x", "sh", name="phoenix", respawn=True, respawn_delay=0.2, max_restarts=1, required=True)
+    sup = Supervisor([spec], env=dict(os.environ), log=lines.append)
+    ended: list[int] = []
+    sup.start()
+    sup.watch(on_exit=ended.append)
+    try:
+        first = sup.processes["phoenix"].pid
+        time.sleep(0.3)
+        sup.signal_node("phoenix", signal.SIGKILL)
+        deadline = time.monotonic() + 10
+        while sup.processes["phoenix"].pid == first or not sup.processes["phoenix"].alive():
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
+        assert sup.restarts["phoenix"] == 1 and not ended
+        assert not any("every node has exited" in line for line in lines), lines
+    finally:
+        sup.stop()
+
+
 def test_an_exited_node_is_reaped_at_once_while_another_nodes_log_pipe_stays_open(monkeypatch):
     """A node whose child keeps its log pipe open must not keep other exited nodes as zombies."""
     import scoop_bringup.supervisor as supervisor_module
