@@ -244,11 +244,20 @@ def rbf(x: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor) -
 # ----------------------------------------------------------------------------- model quantities
 
 
-def deep_mean(model: LoadedModel, task: Task, feats: torch.Tensor) -> np.ndarray:
-    """(N,) the model's prediction with no support (the deep mean for the deep GP), m^3."""
+def deep_mean(
+    model: LoadedModel,
+    task: Task,
+    feats: torch.Tensor,
+    depth: np.ndarray | None = None,
+    stiffness: np.ndarray | None = None,
+) -> np.ndarray:
+    """(N,) the model's prediction with no support (the deep mean for the deep GP), m^3, at the
+    task's recorded actions or at ``depth`` (N,) m / ``stiffness`` (N,) 0 / 1 in their place."""
     empty = np.zeros(0, dtype=np.int64)
+    depth = task.depth if depth is None else depth
+    stiffness = task.stiffness if stiffness is None else stiffness
     mean, _ = model.predict(
-        feats, task.depth, task.stiffness, feats[:0], task.depth[empty], task.stiffness[empty], np.zeros(0)
+        feats, depth, stiffness, feats[:0], task.depth[empty], task.stiffness[empty], np.zeros(0)
     )
     return mean
 
@@ -444,20 +453,10 @@ def depth_vs_patch(model: LoadedModel, tasks: list[Task], feats: list[torch.Tens
     shallow, deep = float(depths.min()), float(depths.max())
     out = {}
     for t, f in zip(tasks, feats, strict=True):
-        n = len(t)
-        empty = np.zeros(0, dtype=np.int64)
+        hard = np.ones(len(t), dtype=np.uint8)
 
-        def at(depth: float, t=t, f=f, n=n, empty=empty) -> np.ndarray:
-            mean, _ = model.predict(
-                f,
-                np.full(n, depth),
-                np.ones(n, dtype=np.uint8),
-                f[:0],
-                t.depth[empty],
-                t.stiffness[empty],
-                np.zeros(0),
-            )
-            return CM3 * np.asarray(mean, dtype=np.float64)
+        def at(depth: float, t=t, f=f, hard=hard) -> np.ndarray:
+            return CM3 * np.asarray(deep_mean(model, t, f, np.full(len(t), depth), hard), dtype=np.float64)
 
         mid = at(0.5 * (shallow + deep))
         mean = deep_mean(model, t, f)
