@@ -708,7 +708,8 @@ class ArmDriverNode(LifecycleNode):
             time.sleep(max(0.0, next_tick - time.monotonic()))
 
     def _retract(self, goal_handle, measured: np.ndarray | None) -> str:
-        """Stream the retraction; returns how it ended: "the arm was retracted", or why not."""
+        """Stream the retraction and let the arm settle; returns how it ended: "the arm was
+        retracted", or why not (given up, or held back short of its target)."""
         start = measured if measured is not None else self._pose.get(1e9)
         if start is None or float(self._p("retract_height")) <= 0.0:
             return "the arm was not retracted (no pose to start from, or retract_height 0)"
@@ -725,7 +726,10 @@ class ArmDriverNode(LifecycleNode):
             float(self._p("retract_speed")),
             1.0 / float(self._p("stream_rate")),
         )
-        if self._stream(goal_handle, schedule, None, settle=False)[0] == "lost":
+        # settle: wait up to settle_time for the arm to arrive, so that a retraction the terrain
+        # holds back is reported as such rather than as done
+        status, measured = self._stream(goal_handle, schedule, None, settle=True)
+        if status == "lost":
             if self.stopping.is_set():
                 return (
                     f"the retraction was given up: no current_pose for {SHUTDOWN_STALE_S:g} s "
@@ -734,6 +738,15 @@ class ArmDriverNode(LifecycleNode):
             return (
                 f"the retraction was given up: no current_pose for {float(self._p('state_timeout')):g} s "
                 "(state_timeout; the controller has stopped)"
+            )
+        end = schedule.poses[-1, :3]
+        gap = None if measured is None else float(np.linalg.norm(measured[:3] - end))
+        if gap is not None and gap > float(self._p("settle_tolerance")):
+            return (
+                f"the retraction was held back: the tool stopped {gap:.3f} m short of its target "
+                f"{float(self._p('retract_height')):g} m up (settle_tolerance "
+                f"{float(self._p('settle_tolerance')):g} m): the terrain holds the scoop, or the "
+                "controller is not following"
             )
         return "the arm was retracted"
 

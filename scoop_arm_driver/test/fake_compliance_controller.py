@@ -13,7 +13,8 @@ contact the equilibrium is the target. Below ``contact_z`` an elastic floor of s
 ``contact_stiffness`` pushes up with ``F = k_c (contact_z - z)``; the controller's spring
 ``stiffness.trans_z`` pulls toward the target, so the equilibrium is
 ``z = (k z_target + k_c contact_z) / (k + k_c)``: a soft setting is deflected more and
-presses less than a hard one. Orientation follows the target directly.
+presses less than a hard one. Above ``hold_z`` the tool cannot rise (a blade the terrain
+holds: it stays at hold_z whatever the target). Orientation follows the target directly.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ class FakeComplianceController(Node):
             self.declare_parameter(f"stiffness.rot_{axis}", 10.0)
         self.declare_parameter("contact_z", -10.0)
         self.declare_parameter("contact_stiffness", 5000.0)
+        self.declare_parameter("hold_z", 10.0)
         self.declare_parameter("time_constant", 0.05)
         self.declare_parameter("rate", 200.0)
         self.declare_parameter("initial_pose", [0.25, 0.35, 0.1, 0.0, 0.0, 0.0, 1.0])
@@ -78,6 +80,7 @@ class FakeComplianceController(Node):
             eq[2] = (k * eq[2] + kc * zc) / (k + kc)
         a = min(1.0, self.dt / tau)
         self.pose[:3] += a * (eq - self.pose[:3])
+        self.pose[2] = min(self.pose[2], float(self.get_parameter("hold_z").value))
         self.pose[3:] = self.target[3:]
         self.force = kc * max(0.0, zc - self.pose[2])
         now = self.get_clock().now().to_msg()

@@ -213,6 +213,27 @@ def test_force_limit_aborts_and_retracts(driver, ros_node) -> None:
     assert z_low > START[2] - 0.03  # stopped well before the trajectory's bottom (0.04 m)
 
 
+@pytest.mark.parametrize(
+    "controller",
+    [{"contact_z": 0.09, "contact_stiffness": 20000.0, "hold_z": START[2] - 0.005}],
+    indirect=True,
+)
+def test_a_retraction_the_terrain_holds_back_is_reported(driver, ros_node) -> None:
+    """The tool cannot rise above 5 mm below the start (held in the terrain): after the force
+    limit the retraction streams 0.1 m up and waits settle_time, and the result says the arm
+    stopped short instead of "the arm was retracted" (the mission must not take it as free)."""
+    _, client, _ = driver
+    log = PoseLog(ros_node)
+    t0 = time.monotonic()
+    res = get_result(_send(client, _goal(_dip(0.06, 3.0), ScoopAction.STIFFNESS_HARD, max_force=15.0)), 60)
+    assert res.result.error_code == R.FORCE_LIMIT, res.result.error_msg
+    assert "the retraction was held back" in res.result.error_msg, res.result.error_msg
+    assert "the arm was retracted" not in res.result.error_msg
+    z_low = log.since(t0).min()
+    short = float(res.result.error_msg.split("stopped ")[1].split(" m short")[0])
+    assert short == pytest.approx(z_low + 0.1 - (START[2] - 0.005), abs=0.01)
+
+
 def test_cancel_retracts_and_stops_the_arm(driver, ros_node) -> None:
     _, client, _ = driver
     log = PoseLog(ros_node)

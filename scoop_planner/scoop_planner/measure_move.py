@@ -26,6 +26,7 @@ def plan_to_measure(
     speed_scale: float = 0.35,
     max_height: float = 1.0,
     lift_speed: float = 0.05,
+    via: tuple[np.ndarray, ...] = (),
 ) -> PlannedTrajectory:
     """Timed move (T samples) from ``start_joints`` (6,) rad to the measuring pose; PlannerError if blocked.
 
@@ -35,7 +36,9 @@ def plan_to_measure(
     first lifted straight up at ``lift_speed`` m/s. Of the measuring pose's IK solutions, the quickest straight joint move that stays clear of the
     tray, on the arm's IK branch (the compliance controller cannot follow a change of branch) and
     keeps scoop_tip below ``max_height`` m (tray frame; or below its start when that is higher)
-    is taken.
+    is taken. When every such move is blocked (an arm stopped mid-move in an odd posture, e.g.
+    by a mission node that died), two straight moves through the first of ``via`` (joints (6,)
+    rad known to be clear, e.g. cell.q_observe) from which both legs are free are taken.
     """
     planner, q0, limits, lift = _slow_start(start_joints, planner, speed_scale, lift_speed)
     c = planner.config
@@ -45,7 +48,7 @@ def plan_to_measure(
         q = planner.kinematics.lift_to_limits(sol, q0)
         if q is not None:
             goals.append(q)
-    return _quickest_free_move(planner, q0, goals, limits, lift, max_height, "the measuring pose")
+    return _quickest_free_move(planner, q0, goals, limits, lift, max_height, "the measuring pose", via)
 
 
 def plan_to_observe(
@@ -97,10 +100,38 @@ def _quickest_free_move(
     lift,
     max_height: float,
     what: str,
+    via: tuple[np.ndarray, ...] = (),
 ) -> PlannedTrajectory:
     """The quickest unblocked straight joint move from ``q0`` to one of ``goals``, after ``lift``
-    (or None), sampled at the planner's period; PlannerError naming ``what`` if all are blocked."""
-    c = planner.config
+    (or None), else two through the first of ``via`` whose legs are both free, sampled at the
+    planner's period; PlannerError naming ``what`` if all are blocked."""
+    best, reasons = _quickest(planner, q0, goals, limits, max_height)
+    legs = [best]
+    if best is None:
+        for w in via:
+            w = np.asarray(w, dtype=float).reshape(6)
+            first, why_first = _quickest(planner, q0, [w], limits, max_height)
+            second, why_second = (
+                (None, []) if first is None else _quickest(planner, w, goals, limits, max_height)
+            )
+            if second is not None:
+                legs = [first, second]
+                break
+            reasons += [f"via {np.round(w, 3).tolist()}: {r}" for r in why_first + why_second]
+    if legs[0] is None:
+        raise PlannerError(f"no free joint move to {what}: {'; '.join(sorted(set(reasons)))}")
+    return _sampled(planner, legs if lift is None else [lift, *legs])
+
+
+def _quickest(
+    planner: ScoopTrajectoryPlanner,
+    q0: np.ndarray,
+    goals: list[np.ndarray],
+    limits: JointLimits,
+    max_height: float,
+) -> tuple[JointMove | None, list[str]]:
+    """The quickest unblocked straight joint move from ``q0`` (6,) to one of ``goals``, or None,
+    and why the others are blocked."""
     best, best_duration, reasons = None, np.inf, []
     for q_goal in goals:
         move = JointMove(q0, q_goal, limits)
@@ -111,9 +142,12 @@ def _quickest_free_move(
             best, best_duration = move, move.duration
         else:
             reasons.append(why)
-    if best is None:
-        raise PlannerError(f"no free joint move to {what}: {'; '.join(sorted(set(reasons)))}")
-    pieces = [best] if lift is None else [lift, best]
+    return best, reasons
+
+
+def _sampled(planner: ScoopTrajectoryPlanner, pieces: list) -> PlannedTrajectory:
+    """The moves one after another, each from rest to rest, sampled at the planner's period."""
+    c = planner.config
     starts = np.cumsum([0.0] + [m.duration for m in pieces])
     t = np.arange(0.0, starts[-1], c.sample_period)
     t = np.append(t, starts[-1]) if t.size == 0 or starts[-1] - t[-1] > 1e-9 else t

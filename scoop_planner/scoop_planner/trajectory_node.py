@@ -369,7 +369,11 @@ class TrajectoryNode(Node):
         return response
 
     def _on_plan_to_measure(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response):
-        return self._free_move(request, response, plan_to_measure)
+        # through the observing joints when no straight move is free (an arm left mid-move)
+        q_observe = np.asarray(self.get_parameter("cell.q_observe").value, dtype=float)
+        return self._free_move(
+            request, response, lambda q, planner: plan_to_measure(q, planner, via=(q_observe,))
+        )
 
     def _on_plan_to_observe(self, request: PlanToMeasure.Request, response: PlanToMeasure.Response):
         q_observe = np.asarray(self.get_parameter("cell.q_observe").value, dtype=float)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from scoop_description import CELL
 from scoop_planner.errors import PlannerError
 from scoop_planner.measure_move import plan_to_measure
 from scoop_planner.scoop_path import PHASE_DRAG, PHASE_TO_MEASURE
@@ -84,3 +85,24 @@ def test_the_move_to_the_observing_pose_ends_at_its_joints_from_the_measuring_po
     )
     with pytest.raises(PlannerError, match="observing joints"):
         plan_to_observe(home, np.full(6, np.nan), planner)
+
+
+def test_an_arm_left_in_an_odd_posture_reaches_the_measuring_pose_through_the_observing_joints():
+    """A mission node that died mid-move leaves the arm where no straight joint move to the
+    measuring pose is free (CI: "arm vs wall -y"); the move then goes through cell.q_observe,
+    each leg checked like a direct move, and still ends at the measuring pose."""
+    planner = ScoopTrajectoryPlanner()
+    q_observe = np.array(CELL.q_observe)
+    odd = np.array([-3.472, -1.364, -3.146, -1.048, 0.885, -0.276])
+    with pytest.raises(PlannerError, match="no free joint move to the measuring pose"):
+        plan_to_measure(odd, planner)
+    traj = plan_to_measure(odd, planner, via=(q_observe,))
+    q = traj.joint_positions
+    np.testing.assert_allclose(q[0], odd, atol=1e-9)
+    assert np.min(np.max(np.abs(q - q_observe), axis=1)) < 1e-3  # it passes the observing joints
+    c = planner.config
+    np.testing.assert_allclose(traj.T_base_tip[-1], c.cell.T_base_tray @ c.cell.T_tray_measure, atol=1e-6)
+    assert np.all(traj.phase == PHASE_TO_MEASURE) and np.all(np.diff(traj.time_from_start) > 0)
+    # a via that is itself unreachable adds its reasons to the error
+    with pytest.raises(PlannerError, match="via "):
+        plan_to_measure(odd, planner, via=(odd + np.array([0.0, 0.0, 6.0, 0.0, 0.0, 0.0]),))

@@ -131,7 +131,8 @@ class FakeGraph:
             for pub, msg in zip(self.arm_pubs, (pose, wrench, joints), strict=True):
                 pub.publish(msg)
             time.sleep(0.02)
-        time.sleep(0.2)  # delivered before the scoop ends
+        # delivered before the scoop ends (a loaded machine held one back 0.2 s: 14 of 15 recorded)
+        time.sleep(1.0)
         end = time.monotonic() + self.exec_delay
         while time.monotonic() < end:
             if goal_handle.is_cancel_requested:

@@ -403,7 +403,8 @@ class SoilModel:
 
     def _material_at(self, p: np.ndarray) -> dict[str, float]:
         """The soil's properties at the grid point nearest p (3,) m: the lower layer's below the
-        interface, else the upper mixture's (fraction-weighted), and the hidden packing."""
+        interface, else the upper mixture's (fraction-weighted), the hidden packing, the share of
+        stones ("stone") and of unscoopable sheet ("sheet")."""
         t = self.terrain
         iy, ix = t.index_of(p[0], p[1])
         iy, ix = int(iy), int(ix)
@@ -418,6 +419,7 @@ class SoilModel:
         out = {k: float(w @ v) for k, v in _PROP.items()}
         out["packing"] = float(t.packing[iy, ix])
         out["stone"] = float(w @ self._stone)
+        out["sheet"] = float(w @ ~_SCOOPABLE)
         return out
 
     def _deposit(self, at: np.ndarray, volumes: np.ndarray, exclude: np.ndarray | None, win) -> None:
@@ -572,8 +574,19 @@ class SoilModel:
         f_cut = f_free * (1.0 + lock)
         nq, nc = reece.bearing_factors(phi)
         bearing = (gamma * P.gravity * d * nq + c * nc) * mp["packing"]
+        # A sheet's apparent cohesion stands for its bending stiffness: it resists a blade that
+        # cuts into it or presses on it, not one that leaves it (pulled back or lifted out of
+        # its cut along the sheet's edge, where nothing adheres): retreat strengths omit it.
+        c_retreat = c * (1.0 - mp["sheet"])
+        f_retreat = (
+            f_cut
+            if c_retreat == c
+            else reece.cutting_force(width, d, rho, phi, delta, gamma, c_retreat, q)
+            * mp["packing"]
+            * (1.0 + lock)
+        )
         f_back = reece.cutting_force(
-            width, min(d, bowl.LIP + bowl.WALL), math.pi / 2, phi, delta, gamma, c, 0.0
+            width, min(d, bowl.LIP + bowl.WALL), math.pi / 2, phi, delta, gamma, c_retreat, 0.0
         )
         buried = self._buried_length(d, pitch)
         # how far the arm drives the blade forward into the bank ahead (1) rather than up or
@@ -585,12 +598,12 @@ class SoilModel:
             [
                 math.tan(delta) * f_cut + SCOOP_WIDTH * P.edge_thickness * bearing,
                 P.lateral_share * f_cut,
-                self._inner_face_strength(f_cut, f_free, into_bank, pitch, d, buried, mp, lock),
+                self._inner_face_strength(f_cut, f_free, into_bank, pitch, d, buried, mp, lock, c_retreat),
             ]
         )
         caps_neg = np.array(  # against motion along -x, -y, -z
             [
-                f_back + P.back_friction_share * math.tan(delta) * f_cut,
+                f_back + P.back_friction_share * math.tan(delta) * f_retreat,
                 P.lateral_share * f_cut,
                 P.outer_bearing_share * SCOOP_WIDTH * buried * bearing,
             ]
@@ -648,6 +661,7 @@ class SoilModel:
         buried: float,
         mp: dict[str, float],
         lock: float,
+        c_retreat: float,
     ) -> float:
         """Strength (N) against motion along the opening's normal (+z of the tool).
 
@@ -663,18 +677,14 @@ class SoilModel:
         wedged between blade and bank, at most the unjammed cutting force ``f_free``. Force
         chains of jammed grains resist the blade moving into the confined grains, not away
         from them: a jammed scoop that the arm lifts out is not held. Between the regimes the
-        strengths blend.
+        strengths blend. c_retreat: Pa, the cohesion that acts on faces sliding out of the cut
+        (a sheet's is 0, see _strengths).
         """
         P = self.params
-        gamma, phi, delta, c = (
-            mp["bulk_density"],
-            mp["friction_angle"],
-            mp["wall_friction_angle"],
-            mp["cohesion"],
-        )
+        gamma, phi, delta = mp["bulk_density"], mp["friction_angle"], mp["wall_friction_angle"]
         k0 = 1.0 - math.sin(phi)  # Jaky's earth pressure at rest
         area = (SCOOP_WIDTH + 2.0 * buried) * d  # the edge and the two side walls in the soil
-        normal = (k0 * 0.5 * P.gravity * gamma * d + c) * area  # mean pressure over the depth
+        normal = (k0 * 0.5 * P.gravity * gamma * d + c_retreat) * area  # mean pressure over the depth
         slide = min(math.tan(delta) * normal * (1.0 + lock) * mp["packing"], f_free)
         facing = min(max(math.sin(pitch) / math.sin(P.rake_min), 0.0), 1.0) * into_bank
         return facing * f_cut + (1.0 - facing) * slide

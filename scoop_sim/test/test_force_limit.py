@@ -4,6 +4,9 @@ decides which scoops reach it.
 - a deep stiff scoop in Slate (interlocking flakes) passes the arm driver's default limit (cell.yaml): ScoopSim aborts
   it there and pulls the tool straight up, out of the soil, as the arm driver does; without a
   limit the same scoop runs through (far above the limit);
+- a scoop stopped at the edge of a cardboard sheet comes out when the arm lifts it: the
+  sheet's apparent cohesion (its bending stiffness) resists cutting into it, not a blade that
+  leaves it;
 - the limit is checked when the simulator is made;
 - the packing of two places 50 cm apart moves together from terrain to terrain (one tray-wide
   compaction), so the first scoops of a terrain tell how hard the rest of it is.
@@ -49,6 +52,23 @@ def test_a_scoop_past_the_force_limit_is_aborted_and_retracted(sim):
     assert not free.force_limited
     assert free.peak_force > 1.3 * CELL.default_max_force
     assert free.reached_depth > limited.reached_depth
+
+
+def test_a_scoop_stopped_at_a_cardboard_sheet_comes_out_when_lifted():
+    """The default mission terrain (scoop_mission's gravel-cardboard, seed 2): its first scoop
+    (8 cm, hard) stops at the sheet's edge on the force limit. The retraction must lift it out:
+    under the soil before 2026-12-25 the sheet's cohesion held the lifted blade 4 mm below the
+    surface (1.1 cm up), and in the graph the move to the measuring pose then stalled."""
+    sim = ScoopSim(width=64, height=48)
+    sim.reset(2, {"composition": "partition", "materials": ["Gravel", "Cardboard Sheet"]})
+    r = execute_action(sim, -0.12, -0.11, np.radians(315.0), 0.08, "hard")
+    assert r.force_limited
+    z = r.T_tray_tool[:, 2, 3]
+    lowest = int(np.argmin(z))
+    tip = r.T_tray_tool[-1, :3, 3]
+    print(f"rise after the abort {100 * (z[lowest:].max() - z[lowest]):.1f} cm")
+    assert z[-1] > float(sim.surface_height(tip[0], tip[1])) + 0.01  # the tip left the soil
+    assert z[lowest:].max() - z[lowest] > 0.025
 
 
 def test_the_force_limit_is_checked():
