@@ -577,7 +577,7 @@ class SoilModel:
         # A sheet's apparent cohesion stands for its bending stiffness: it resists a blade that
         # cuts into it or presses on it, not one that leaves it (pulled back or lifted out of
         # its cut along the sheet's edge, where nothing adheres): retreat strengths omit it.
-        c_retreat = c * (1.0 - mp["sheet"])
+        c_retreat = c if P.sheet_holds_retreat else c * (1.0 - mp["sheet"])
         f_retreat = (
             f_cut
             if c_retreat == c

@@ -7,7 +7,7 @@ centre of a buried length, the two flanks of a blade, the mean of a pressure tha
 linearly with depth), the clamps of a ratio to [0, 1], and the right angle of a vertical back
 face. Changing a field changes the model's outcomes; the defaults are the model that the
 committed databases and the paper's tables were made with (``stone_interlock`` and
-``grain_entry`` changed on 2026-12-24: scoop_sim README).
+``grain_entry`` changed on 2026-12-24, ``sheet_holds_retreat`` on 2026-12-25: scoop_sim README).
 """
 
 from __future__ import annotations
@@ -64,6 +64,12 @@ class SoilParams:
     # databases since: fewer than two stones span the opening, so no force chain forms across
     # it; the blade meets the stones one by one and catches or shoves each, Grains.enters)
     stone_interlock: bool = False
+    # whether a sheet's apparent cohesion (materials.py: it stands for the sheet's bending
+    # stiffness) also resists a blade that leaves it, pulled back or lifted out along its edge
+    # (True: the test databases until 2026-12-25, under which a scoop stopped at a cardboard
+    # sheet's edge by the force limit could not be lifted out) or only one that cuts into it or
+    # presses on it (False: nothing adheres to a blade sliding off a sheet)
+    sheet_holds_retreat: bool = False
     # m, a cell whose surface lies within this of its layer interface exposes the lower layer
     # (the same tolerance as terrain.py's surface_material)
     interface_tolerance: float = 1e-4

@@ -14,6 +14,8 @@ decides which scoops reach it.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,7 @@ from scoop_description import CELL
 from scoop_planner.scoop_motion import execute_action
 from scoop_sim.errors import InvalidSpecError
 from scoop_sim.sim import ScoopSim
+from scoop_sim.soil_params import SOIL_PARAMS
 from scoop_sim.terrain import Terrain, TerrainSpec
 
 # Slate's flakes interlock against the blade (Rock's stones do not: fewer than two span the
@@ -59,16 +62,19 @@ def test_a_scoop_stopped_at_a_cardboard_sheet_comes_out_when_lifted():
     (8 cm, hard) stops at the sheet's edge on the force limit. The retraction must lift it out:
     under the soil before 2026-12-25 the sheet's cohesion held the lifted blade 4 mm below the
     surface (1.1 cm up), and in the graph the move to the measuring pose then stalled."""
-    sim = ScoopSim(width=64, height=48)
-    sim.reset(2, {"composition": "partition", "materials": ["Gravel", "Cardboard Sheet"]})
-    r = execute_action(sim, -0.12, -0.11, np.radians(315.0), 0.08, "hard")
-    assert r.force_limited
-    z = r.T_tray_tool[:, 2, 3]
-    lowest = int(np.argmin(z))
-    tip = r.T_tray_tool[-1, :3, 3]
-    print(f"rise after the abort {100 * (z[lowest:].max() - z[lowest]):.1f} cm")
-    assert z[-1] > float(sim.surface_height(tip[0], tip[1])) + 0.01  # the tip left the soil
-    assert z[lowest:].max() - z[lowest] > 0.025
+    rises = {}
+    for held in (False, True):  # True: the soil of the databases until 2026-12-25
+        sim = ScoopSim(width=64, height=48, soil_params=replace(SOIL_PARAMS, sheet_holds_retreat=held))
+        sim.reset(2, {"composition": "partition", "materials": ["Gravel", "Cardboard Sheet"]})
+        r = execute_action(sim, -0.12, -0.11, np.radians(315.0), 0.08, "hard")
+        assert r.force_limited
+        z = r.T_tray_tool[:, 2, 3]
+        lowest = int(np.argmin(z))
+        tip = r.T_tray_tool[-1, :3, 3]
+        rises[held] = (z[lowest:].max() - z[lowest], z[-1] - float(sim.surface_height(tip[0], tip[1])))
+    print(f"rise after the abort, tip above the surface (m): {rises}")
+    assert rises[False][1] > 0.01 and rises[False][0] > 0.025  # lifted out of the soil
+    assert rises[True][1] < 0.0 and rises[True][0] < 0.015  # the old soil held it
 
 
 def test_the_force_limit_is_checked():
