@@ -109,7 +109,9 @@ def _quickest_free_move(
     legs = [best]
     if best is None:
         for w in via:
-            w = np.asarray(w, dtype=float).reshape(6)
+            w = np.asarray(w, dtype=float).reshape(-1)
+            if w.shape != (6,) or not np.all(np.isfinite(w)):
+                raise PlannerError(f"via joints {w.tolist()}: expected 6 finite UR5e joint positions (rad)")
             first, why_first = _quickest(planner, q0, [w], limits, max_height)
             second, why_second = (
                 (None, []) if first is None else _quickest(planner, w, goals, limits, max_height)

@@ -106,3 +106,5 @@ def test_an_arm_left_in_an_odd_posture_reaches_the_measuring_pose_through_the_ob
     # a via that is itself unreachable adds its reasons to the error
     with pytest.raises(PlannerError, match="via "):
         plan_to_measure(odd, planner, via=(odd + np.array([0.0, 0.0, 6.0, 0.0, 0.0, 0.0]),))
+    with pytest.raises(PlannerError, match="via joints"):  # malformed via joints: a clear error
+        plan_to_measure(odd, planner, via=(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]),))
