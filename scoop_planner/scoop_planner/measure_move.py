@@ -19,6 +19,10 @@ from scoop_planner.path_timing import JointLimits, JointMove, PathMove
 from scoop_planner.scoop_path import PHASE_TO_MEASURE
 from scoop_planner.trajectory import PlannedTrajectory, ScoopTrajectoryPlanner
 
+# A scoop this close below the lift's height (m) is not lifted: a lift of a few micrometres (an
+# arm stopped where the approach starts) cannot be timed, its joint derivatives being IK noise.
+LIFT_TOLERANCE = 1e-3
+
 
 def plan_to_measure(
     start_joints: np.ndarray,
@@ -121,7 +125,11 @@ def _quickest_free_move(
                 break
             reasons += [f"via {np.round(w, 3).tolist()}: {r}" for r in why_first + why_second]
     if legs[0] is None:
-        raise PlannerError(f"no free joint move to {what}: {'; '.join(sorted(set(reasons)))}")
+        tip = (planner.config.cell.T_tray_base @ planner.kinematics.fk(q0))[:3, 3]
+        raise PlannerError(
+            f"no free joint move to {what} from joints {np.round(q0, 3).tolist()} rad "
+            f"(scoop_tip at {np.round(tip, 3).tolist()} m, tray frame): {'; '.join(sorted(set(reasons)))}"
+        )
     return _sampled(planner, legs if lift is None else [lift, *legs])
 
 
@@ -165,7 +173,7 @@ def _sampled(planner: ScoopTrajectoryPlanner, pieces: list) -> PlannedTrajectory
 
 def _lift(planner: ScoopTrajectoryPlanner, q0: np.ndarray, limits: JointLimits, speed: float):
     """A straight vertical lift of scoop_tip to ``clearance`` above the tray walls (None if already
-    that high): an aborted scoop may still be in the soil or against the floor, where no joint
+    within LIFT_TOLERANCE of that height): an aborted scoop may still be in the soil or against the floor, where no joint
     move is free. Orientation kept; IK continuous on the arm's branch; tray collisions are not
     checked on the way up (the scoop leaves the soil it is in). PlannerError if the lift cannot
     be solved."""
@@ -174,7 +182,7 @@ def _lift(planner: ScoopTrajectoryPlanner, q0: np.ndarray, limits: JointLimits, 
     T0 = k.fk(q0)
     z_clear = float(c.cell.tray_size[2]) + c.clearance
     z0 = float((c.cell.T_tray_base @ T0)[2, 3])
-    if z0 >= z_clear:
+    if z0 >= z_clear - LIFT_TOLERANCE:
         return None
     n = max(4, int(np.ceil((z_clear - z0) / c.path_ds)))
     u = np.linspace(0.0, 1.0, n + 1)

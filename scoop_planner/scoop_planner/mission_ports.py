@@ -733,6 +733,10 @@ class RosPorts:
 
     def recover(self) -> None:
         """Move the scoop from where a dead mission node left it to the measuring pose."""
+        q = self._current_joints()
+        self.node.get_logger().info(
+            f"resuming: the arm is at joints {np.round(q, 3).tolist()} rad; moving the scoop to the measuring pose"
+        )
         self._to_measure()
 
     def calibrate(self) -> None:

@@ -108,3 +108,20 @@ def test_an_arm_left_in_an_odd_posture_reaches_the_measuring_pose_through_the_ob
         plan_to_measure(odd, planner, via=(odd + np.array([0.0, 0.0, 6.0, 0.0, 0.0, 0.0]),))
     with pytest.raises(PlannerError, match="via joints"):  # malformed via joints: a clear error
         plan_to_measure(odd, planner, via=(np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]),))
+
+
+def test_an_arm_stopped_where_the_approach_starts_reaches_the_measuring_pose():
+    """Scoop approaches start at the walls' clearance height; an arm stopped there sits a few
+    micrometres below it, and a lift that short could not be timed (its joint derivatives are
+    IK noise: "the path's joint derivatives leave no acceleration within the limits")."""
+    planner = ScoopTrajectoryPlanner()
+    c = planner.config
+    q_observe = np.array(CELL.q_observe)
+    z_clear = c.cell.tray_size[2] + c.clearance
+    for action in ((0.15, 0.03, 7 * np.pi / 4, 0.08), (0.06, -0.07, 5 * np.pi / 4, 0.05)):
+        scoop = planner.plan(*action, 0.1, q_observe)
+        z = (c.cell.T_tray_base @ scoop.T_base_tip)[:, 2, 3]
+        i = int(np.argmin(np.where(z < z_clear, z_clear - z, np.inf)))  # just below the lift height
+        assert 0.0 < z_clear - z[i] < 1e-4
+        traj = plan_to_measure(scoop.joint_positions[i], planner)
+        np.testing.assert_allclose(traj.T_base_tip[-1], c.cell.T_base_tray @ c.cell.T_tray_measure, atol=1e-6)

@@ -149,6 +149,9 @@ PARAMETERS = (
 WRENCH_TOPIC = "/force_torque_sensor_broadcaster/wrench"
 FT_REMAP = f"/cartesian_compliance_controller/ft_sensor_wrench:={WRENCH_TOPIC}"
 WRENCH_MAX_AGE_S = CELL.state_timeout  # s, a wrench stream older than this counts as missing
+# s of wall time (times the real-time factor in simulated s) that a target's twist is fed forward
+# without a newer target: 5 periods of the arm driver's 100 Hz stream
+FEED_FORWARD_HOLD_S = 0.05
 
 
 def controller_arguments(argv: list[str]) -> list[str]:
@@ -205,6 +208,7 @@ class ComplianceControllerNode(Node):
         # the FZI controller does: it damps the error rate, not the tool's absolute velocity
         self.twist_estimator = TargetTwistEstimator()
         self._twist_fed = False
+        self._fed_at = 0.0  # simulated s of the last target fed forward
         self.time_scale = 1.0  # simulated s per ROS-clock s (the node's real-time factor)
         self.active = False  # loaded inactive, as the real cell's spawner (--inactive) leaves it
 
@@ -279,16 +283,31 @@ class ComplianceControllerNode(Node):
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         twist = self.twist_estimator.update(stamp if stamp > 0.0 else now, T_tray_tool, received=now)
         self._twist_fed = True
+        self._fed_at = self.sim.time
         self.sim.set_target(T_tray_tool, twist / self.time_scale)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def expire_feedforward(self) -> None:
-        """Zero the target's feed-forward twist once the target stream has stopped."""
-        if self._twist_fed and not np.any(self.twist_estimator.twist(self._now())):
+        """Zero the target's feed-forward twist once the target stream has stopped, or once the
+        physics has run FEED_FORWARD_HOLD_S (times the real-time factor) past the last target."""
+        stale = self.sim.time - self._fed_at >= self._hold_s() - 1e-9
+        if self._twist_fed and (stale or not np.any(self.twist_estimator.twist(self._now()))):
             self.sim.controller.target_twist = np.zeros(6)
             self._twist_fed = False
+
+    def feedforward_steps(self) -> int | None:
+        """Physics steps (>= 1) until the fed-forward twist goes stale (None: none is fed). A
+        burst of steps (a loaded machine) takes no new target: stepped on with the last
+        target's twist, the arm would coast past that frozen target at the stream's speed (CI:
+        0.13-0.15 m beyond it, a free-space TRACKING_ERROR)."""
+        if not self._twist_fed:
+            return None
+        return max(1, math.ceil((self._fed_at + self._hold_s() - self.sim.time) / self.sim.dt - 1e-6))
+
+    def _hold_s(self) -> float:
+        return FEED_FORWARD_HOLD_S * max(1.0, self.time_scale)
 
     def publish_state(self, header_base: Header) -> None:
         """Publish the tool pose on ~/current_pose while active and solver.publish_state_feedback is true."""
@@ -509,6 +528,7 @@ class SimNode(Node):
         stepped = steps > 0
         while steps > 0:
             n = min(steps, max(1, math.ceil((self._next_state_s - self._clock_steps * dt) / dt - 1e-6)))
+            n = min(n, self.controller.feedforward_steps() or n)
             try:
                 self.sim.step(n)
             except Exception as e:
@@ -518,6 +538,7 @@ class SimNode(Node):
                 self.sim.recover()
             steps -= n
             self._clock_steps += n
+            self.controller.expire_feedforward()
             t = self._clock_steps * dt
             if t >= self._next_state_s - 1e-6 * dt:
                 self._next_state_s = max(self._next_state_s + period_s, t)
