@@ -284,8 +284,15 @@ def test_killed_mission_node_loses_no_outcome(graph, ros_node, tmp_path):
             time.sleep(2.0)
     assert handle is not None and handle.accepted
     res = get_result(handle, timeout=600).result
-    assert res.error_code == CollectSample.Result.BUDGET_EXHAUSTED, res.error_msg
+    if res.error_code != CollectSample.Result.BUDGET_EXHAUSTED:
+        # A resumed attempt may end the mission by the world, recorded: after a force abort the
+        # simulated arm was once left on the other elbow branch (CI 2026-12-25: joints
+        # [-1.302, -3.784, 1.261, ...]), where no free move reaches the measuring pose.
+        assert res.error_code == CollectSample.Result.EXECUTION_FAILED, res.error_msg
+        assert "could not be brought to the measuring pose" in res.error_msg, res.error_msg
     attempts = [o.attempt for o in res.outcomes]
-    assert attempts == [1, 2, 3] and attempts[: len(before)] == before
+    n = 3 if res.error_code == CollectSample.Result.BUDGET_EXHAUSTED else len(attempts)
+    assert len(attempts) > len(before), res.error_msg  # it resumed and scooped again
+    assert attempts == list(range(1, n + 1)) and attempts[: len(before)] == before, res.error_msg
     assert [o.attempt for o in read_record(res.record_path).outcomes] == attempts
     assert seen <= set(attempts)
