@@ -67,11 +67,17 @@ def plan_to_observe(
     (6,) rad (cell.yaml's ``cell.q_observe``: the arm out of the camera's view); PlannerError if
     blocked. The same move as :func:`plan_to_measure` (slowed limits, a lift out of the tray
     first, checked against the tray and the IK branch), to fixed joints."""
-    goal = np.asarray(q_observe, dtype=float).reshape(-1)
-    if goal.shape != (6,) or not np.all(np.isfinite(goal)):
-        raise PlannerError(f"observing joints {goal.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    goal = _joints(q_observe, "observing joints")
     planner, q0, limits, lift = _slow_start(start_joints, planner, speed_scale, lift_speed)
     return _quickest_free_move(planner, q0, [goal], limits, lift, max_height, "the observing pose")
+
+
+def _joints(value, what: str) -> np.ndarray:
+    """``value`` as UR5e joints (6,) rad; PlannerError naming ``what`` unless 6 finite numbers."""
+    q = np.asarray(value, dtype=float).reshape(-1)
+    if q.shape != (6,) or not np.all(np.isfinite(q)):
+        raise PlannerError(f"{what} {q.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    return q
 
 
 def _slow_start(
@@ -83,9 +89,7 @@ def _slow_start(
     if not 0.0 < speed_scale <= 1.0:
         raise PlannerError(f"speed_scale {speed_scale}: valid range is (0, 1]")
     planner = planner or ScoopTrajectoryPlanner()
-    q0 = np.asarray(start_joints, dtype=float).reshape(-1)
-    if q0.shape != (6,) or not np.all(np.isfinite(q0)):
-        raise PlannerError(f"start joints {q0.tolist()}: expected 6 finite UR5e joint positions (rad)")
+    q0 = _joints(start_joints, "start joints")
     lim = planner.config.joint_limits
     limits = JointLimits(
         lim.max_velocity * speed_scale, lim.max_acceleration * speed_scale**2, lim.max_jerk * speed_scale**3
@@ -113,9 +117,7 @@ def _quickest_free_move(
     legs = [best]
     if best is None:
         for w in via:
-            w = np.asarray(w, dtype=float).reshape(-1)
-            if w.shape != (6,) or not np.all(np.isfinite(w)):
-                raise PlannerError(f"via joints {w.tolist()}: expected 6 finite UR5e joint positions (rad)")
+            w = _joints(w, "via joints")
             first, why_first = _quickest(planner, q0, [w], limits, max_height)
             second, why_second = (
                 (None, []) if first is None else _quickest(planner, w, goals, limits, max_height)
@@ -173,8 +175,8 @@ def _sampled(planner: ScoopTrajectoryPlanner, pieces: list) -> PlannedTrajectory
 
 def _lift(planner: ScoopTrajectoryPlanner, q0: np.ndarray, limits: JointLimits, speed: float):
     """A straight vertical lift of scoop_tip to ``clearance`` above the tray walls (None if already
-    within LIFT_TOLERANCE of that height): an aborted scoop may still be in the soil or against the floor, where no joint
-    move is free. Orientation kept; IK continuous on the arm's branch; tray collisions are not
+    within LIFT_TOLERANCE of that height): an aborted scoop may still be in the soil or against
+    the floor, where no joint move is free. Orientation kept; IK continuous on the arm's branch; tray collisions are not
     checked on the way up (the scoop leaves the soil it is in). PlannerError if the lift cannot
     be solved."""
     c = planner.config
