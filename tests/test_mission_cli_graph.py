@@ -232,8 +232,9 @@ def test_every_node_exits_within_5_s_of_sigint_mid_scoop(tmp_path, ros_domain_id
         except subprocess.TimeoutExpired:
             os.killpg(cli.proc.pid, signal.SIGKILL)
     print(f"\n[test] seconds from SIGINT to exit: { {k: round(v, 1) for k, v in took.items()} }")
-    assert set(took) == set(pids) and max(took.values()) < 5.0, took
     text = log.read_text()
+    slow = [line for line in text.splitlines() if "shutting down took" in line]  # scoop_node.main
+    assert set(took) == set(pids) and max(took.values()) < 5.0, (took, slow)
     # The driver stopped its scoop before it exited: retracting, or (the simulated controller
     # stops at the same moment) giving up on a controller that no longer answers.
     driver_lines = [line for line in text.splitlines() if line.startswith("[scoop_arm_driver]")]

@@ -287,7 +287,9 @@ def test_killed_mission_node_loses_no_outcome(graph, ros_node, tmp_path):
     if res.error_code != CollectSample.Result.BUDGET_EXHAUSTED:
         # A resumed attempt may end the mission by the world, recorded: after a force abort the
         # simulated arm was once left on the other elbow branch (CI 2026-12-25: joints
-        # [-1.302, -3.784, 1.261, ...]), where no free move reaches the measuring pose.
+        # [-1.302, -3.784, 1.261, ...]), where no free move reaches the measuring pose. The live
+        # simulator now guards the arm's branch (scoop_sim/impedance.py, branch_guard); this
+        # stays accepted until CI runs show that no branch change is left.
         assert res.error_code == CollectSample.Result.EXECUTION_FAILED, res.error_msg
         assert "could not be brought to the measuring pose" in res.error_msg, res.error_msg
     attempts = [o.attempt for o in res.outcomes]

@@ -29,6 +29,10 @@ its ``~/change_state`` and ``~/get_state`` services are served by the same execu
 A node whose construction fails on its configuration (a :class:`ParameterError`, or an error
 type in ``startup_errors``) is not a crash: its one-line reason goes to stderr and the
 process exits with code 2.
+
+A shutdown that takes longer than ``SLOW_SHUTDOWN_S`` after spinning ended prints one stderr
+line with the seconds of each phase (on_stop, executor, destroy_node, rclpy shutdown), so that a
+slow exit in a graph's log says where it went.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from scoop_node.errors import NodeError, ParameterError
 
 SPIN_PERIOD_S = 0.2  # spin_once timeout: how often the loop looks at rclpy.ok() and ``stop``
 DRAIN_PERIOD_S = 0.05
+SLOW_SHUTDOWN_S = 2.0  # s: a shutdown longer than this says on stderr where its time went
 EXECUTORS = ("multi", "single")
 
 
@@ -60,6 +65,21 @@ def make_executor(kind: str, threads: int | None = None) -> Executor:
     if kind == "single":
         return SingleThreadedExecutor()
     raise NodeError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+
+
+def _report_slow_shutdown(marks: list[tuple[str, float]]) -> None:
+    """One stderr line naming where a shutdown longer than SLOW_SHUTDOWN_S went (marks: the
+    phases' names and their monotonic end times, the first the moment spinning ended)."""
+    total = marks[-1][1] - marks[0][1]
+    if total <= SLOW_SHUTDOWN_S:
+        return
+    parts = ", ".join(
+        f"{name} {t - prev:.1f} s" for (name, t), (_, prev) in zip(marks[1:], marks[:-1], strict=True)
+    )
+    exe = sys.argv[0].rsplit("/", 1)[-1]
+    print(
+        f"{exe}: shutting down took {total:.1f} s after spinning ended ({parts})", file=sys.stderr, flush=True
+    )
 
 
 def run(
@@ -128,9 +148,15 @@ def run(
         if rclpy.ok():  # a real failure, not a publish racing the shutdown
             raise
     finally:
+        marks = [("", time.monotonic())]
         if on_stop is not None:
             on_stop(node)
+            marks.append(("on_stop", time.monotonic()))
         spinner.shutdown(timeout_sec=shutdown_timeout)
+        marks.append(("executor", time.monotonic()))
         for n in nodes:
             n.destroy_node()
+        marks.append(("destroy_node", time.monotonic()))
         rclpy.try_shutdown()
+        marks.append(("rclpy shutdown", time.monotonic()))
+        _report_slow_shutdown(marks)

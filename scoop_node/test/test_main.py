@@ -95,3 +95,16 @@ def test_a_node_with_a_stop_event_drains_its_work_after_sigint():
             proc.kill()
     assert proc.returncode == 0, err
     assert out.count("draining") == 3 and out.index("draining") < out.index("stopped") < out.index("exited")
+
+
+def test_a_slow_shutdown_says_where_its_time_went(capsys):
+    from scoop_node.main import SLOW_SHUTDOWN_S, _report_slow_shutdown
+
+    _report_slow_shutdown([("", 10.0), ("executor", 10.1), ("destroy_node", 10.2), ("rclpy shutdown", 10.3)])
+    assert capsys.readouterr().err == ""  # a quick one says nothing
+    slow = SLOW_SHUTDOWN_S + 2.0
+    _report_slow_shutdown(
+        [("", 10.0), ("executor", 10.1), ("destroy_node", 10.1 + slow), ("rclpy shutdown", 10.2 + slow)]
+    )
+    err = capsys.readouterr().err
+    assert f"shutting down took {slow + 0.2:.1f} s" in err and f"destroy_node {slow:.1f} s" in err, err

@@ -9,10 +9,23 @@ The joints' viscous gearbox friction (the model's dof_damping) is compensated, a
 joint servos do under a compliance controller on hardware (the FZI controller commands the
 servoed joints; friction does not show in the tool's compliance). Without it a moving target
 lags by friction / stiffness (about 1 cm at 0.1 m/s with the soft stiffness).
+
+Branch guard (``branch_guard``, on in the live simulator, sim_node): a J^T controller has no
+notion of the arm's IK branch, and the UR5e has no null space for a 6-D pose task. A target out
+of reach, or a hard push, carries the elbow through its stretched (q3 = 0) or folded (q3 = +-pi)
+posture or wrist 2 through sin q5 = 0, and the arm then settles on the target on another branch
+(measured: a target 0.6 m off along base y, or 400 N on the scoop for 0.2 s). A Cartesian
+controller on the cell can never undo that, and the planner plans on one branch only. Within
+``GUARD_ZONE`` of those singular angles the guard fades out the task torque that drives the
+joint further in, and adds a spring (``GUARD_STIFFNESS``) and an inward-only damper back out:
+the joint then behaves like a soft joint limit, at the cost of exact compliance inside the zone.
+It is off offline (ScoopSim's default): the fast path teleports the arm to every scoop's start,
+so no branch outlives a scoop, and the committed databases were collected without it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +37,15 @@ SOFT = (250.0, 6.0)  # N/m, Nm/rad
 HARD = (750.0, 20.0)
 LAMBDA_MIN = np.array([0.5, 0.5, 0.5, 0.01, 0.01, 0.01])  # kg, kg m^2
 LAMBDA_MAX = np.array([20.0, 20.0, 20.0, 0.5, 0.5, 0.5])
+GUARD_JOINTS = (2, 4)  # elbow (q3: stretched at 0, folded at +-pi), wrist 2 (q5: singular at 0, +-pi)
+# rad, half-width of the guarded zone round each singular angle. The planner keeps |sin q3| and
+# |sin q5| >= 0.1 on its paths (singularity_margin): planned scoops keep q3 0.46 rad or more from
+# 0 and -pi, so the elbow's zone is never entered by one; tracking a plan at the wrist's margin
+# reaches |sin q5| = 0.02, so the wrist's zone is the margin itself (of 15 planned scoops
+# streamed offline, one entered it).
+GUARD_ZONE = np.array([0.25, 0.1])
+GUARD_STIFFNESS = np.array([600.0, 150.0])  # Nm/rad: 150 / 15 Nm of spring at the singular angle
+GUARD_DAMPING = np.array([40.0, 8.0])  # Nms/rad, on velocity towards the singular angle
 
 
 @dataclass
@@ -59,8 +81,11 @@ def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
 class ImpedanceController:
     """Joint torques that make the tool site behave like a damped spring to its target pose."""
 
-    def __init__(self, model: mujoco.MjModel, site: str, R_world_base: np.ndarray) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, site: str, R_world_base: np.ndarray, branch_guard: bool = False
+    ) -> None:
         self.model = model
+        self.branch_guard = bool(branch_guard)
         self.site = model.site(site).id
         self.R_wb = np.asarray(R_world_base, dtype=float)
         self.nv = model.nv
@@ -120,5 +145,31 @@ class ImpedanceController:
         k_t, k_r, kd = self._gains()
         damping = 2.0 * np.sqrt(np.abs(kd) * lam_diag)
         wrench = np.concatenate([k_t @ e_p, k_r @ e_r]) - damping * (twist - self.target_twist)
-        tau = J.T @ wrench + data.qfrc_bias + self.friction * data.qvel
+        tau_task = J.T @ wrench
+        if self.branch_guard:
+            tau_task = tau_task + self.guard(data.qpos, data.qvel, tau_task)
+        tau = tau_task + data.qfrc_bias + self.friction * data.qvel
         return np.clip(tau, -self.tau_max, self.tau_max), wrench
+
+    @staticmethod
+    def guard(q: np.ndarray, qd: np.ndarray, tau_task: np.ndarray) -> np.ndarray:
+        """Torque (nv,) added to ``tau_task`` (nv,) that keeps the elbow and wrist 2 on their side
+        of their singular angles (see the module docstring); zero outside the zones.
+
+        q, qd: (nv,) joint positions (rad) and velocities (rad/s); only GUARD_JOINTS are used.
+        """
+        out = np.zeros_like(tau_task)
+        for i, j in enumerate(GUARD_JOINTS):
+            delta = float(q[j] - math.pi * round(float(q[j]) / math.pi))  # rad, to the nearest singular angle
+            zone = float(GUARD_ZONE[i])
+            if abs(delta) >= zone or delta == 0.0:
+                continue
+            side = math.copysign(1.0, delta)
+            depth = 1.0 - abs(delta) / zone  # 0 at the zone's edge, 1 at the singular angle
+            inward = side * float(tau_task[j]) < 0.0
+            out[j] = (
+                -(depth * float(tau_task[j]) if inward else 0.0)
+                + side * float(GUARD_STIFFNESS[i]) * (zone - abs(delta))
+                - (float(GUARD_DAMPING[i]) * float(qd[j]) if side * float(qd[j]) < 0.0 else 0.0)
+            )
+        return out

@@ -85,6 +85,7 @@ class ScoopSim:
         spec: TerrainSpec | dict | None = None,
         max_force: float | None = CELL.default_max_force,
         soil_params: SoilParams = SOIL_PARAMS,
+        branch_guard: bool = False,
     ) -> None:
         self.soil_params = soil_params
         if max_force is not None and not max_force > 0.0:
@@ -97,7 +98,11 @@ class ScoopSim:
         self._scratch = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         self.T_tray_base = matrix_from_pose(CELL.T_tray_base)
-        self.controller = ImpedanceController(self.model, "scoop_tip", self.T_tray_base[:3, :3])
+        # branch_guard: keep the elbow and wrist on their IK branch (impedance.py); the live
+        # simulator's arm persists across scoops and turns it on
+        self.controller = ImpedanceController(
+            self.model, "scoop_tip", self.T_tray_base[:3, :3], branch_guard=branch_guard
+        )
         self._site = self.model.site("scoop_tip").id
         self._scoop_body = self.model.body("scoop").id
         self._content_geom = self.model.geom("content").id

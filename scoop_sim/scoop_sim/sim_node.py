@@ -361,7 +361,9 @@ class SimNode(Node):
         self.params = Parameters(self, PARAMETERS, apply=self._on_set)
         self.diagnostics = Diagnostics(self)
         g = self.get_parameter
-        self.sim = ScoopSim(width=g("width").value, height=g("height").value, seed=g("seed").value)
+        self.sim = ScoopSim(
+            width=g("width").value, height=g("height").value, seed=g("seed").value, branch_guard=True
+        )
         if g("terrain_spec").value:
             try:
                 self.sim.reset(g("seed").value, self._parse_spec(g("terrain_spec").value))
