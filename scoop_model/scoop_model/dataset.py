@@ -501,6 +501,7 @@ def load_tasks(
                 stiffness=rows.stiffness[sel],
                 volume=rows.volume_m3[sel],
                 tray_xy=None if rows.tray_xy is None else rows.tray_xy[sel],
+                tray_yaw=rows.yaw[sel] if frame == "tray" else None,
                 scoop_material=None
                 if rows.scoop_material is None
                 else tuple(rows.scoop_material[i] for i in sel),

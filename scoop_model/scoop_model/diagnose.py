@@ -24,9 +24,10 @@ On a database (normally the test database) and one model it measures:
   material, 0 otherwise: what knowing the material buys, that scoops of one material with
   similar actions move together; the two sides of a Partition / Layers terrain hold different
   materials in every plan, so the material names the side too; lengthscales, sigma^2 and noise
-  fitted by marginal likelihood on the terrain's own scoops) and of a *spatial oracle* (an ARD RBF over the
-  scoop's tray x, y, depth and stiffness whose hyper-parameters are fitted on the terrain's
-  own scoops). The oracles see facts no model has, so their attempts bound what any
+  fitted by marginal likelihood on the terrain's own scoops) and of a *spatial oracle* (an ARD RBF over
+  where the scoop digs, its depth and stiffness, whose hyper-parameters are fitted on the
+  terrain's own scoops; "where" is the patch's centre, ahead of the start along the drag, when
+  the database gives the yaw in the tray frame, else the start). The oracles see facts no model has, so their attempts bound what any
   adaptation of this deep mean could gain on this database. Two referees that use no model
   stand beside them: *deepest-first* (the recorded scoops deepest first, hard before soft at
   equal depth, as Vol-Max prefers the stiff controller) and *random* (its expected attempts,
@@ -69,6 +70,7 @@ from scoop_model.model_io import LoadedModel, load_model
 from scoop_model.tasks import Task
 
 CALIBRATION_SHOTS = (0, 1, 3, 5, 10)
+BOOTSTRAP_RESAMPLES = 2000  # resamples of the terrains for the headroom's vs-greedy 95 % intervals
 ORACLE_POLICIES = ("material-oracle", "material-oracle (mean)", "spatial-oracle", "spatial-oracle (mean)")
 REFEREE_POLICIES = ("deepest-first", "random (expected)")  # no model: what a learned policy must beat
 RANK_SHOTS = (0, 1, 3, 5, 10)
@@ -203,9 +205,21 @@ def fit_material_oracle(
         return torch.exp(log_ls).numpy(), float(torch.exp(log_os)), float(torch.exp(log_noise))
 
 
-def spatial_inputs(task: Task) -> np.ndarray:
-    """(N, 4) spatial oracle inputs: tray x, y (m), scoop depth (m), stiffness (0/1)."""
-    return np.column_stack([task.tray_xy, task.depth, task.stiffness.astype(np.float64)])
+def spatial_location(task: Task, ahead: float) -> np.ndarray:
+    """(N, 2) where each scoop digs, tray frame (m): the patch's centre, ``ahead`` m from the start
+    along the drag (``PatchSpec.centre_ahead_m``), where the task has its yaw in the tray frame;
+    the start otherwise. Two scoops from one start in opposite directions dig different ground,
+    and one start tells a sweep into one side of a partition from a sweep into the other."""
+    xy = np.asarray(task.tray_xy, dtype=np.float64)
+    if task.tray_yaw is None:
+        return xy
+    yaw = np.asarray(task.tray_yaw, dtype=np.float64)
+    return xy + ahead * np.column_stack([np.cos(yaw), np.sin(yaw)])
+
+
+def spatial_inputs(task: Task, ahead: float = 0.0) -> np.ndarray:
+    """(N, 4) spatial oracle inputs: :func:`spatial_location` x, y (m), scoop depth (m), stiffness (0/1)."""
+    return np.column_stack([spatial_location(task, ahead), task.depth, task.stiffness.astype(np.float64)])
 
 
 def fit_spatial_oracle(x: np.ndarray, r: np.ndarray, steps: int = 150) -> tuple[np.ndarray, float, float]:
@@ -562,6 +576,12 @@ def headroom(
     else:
         out["material_oracle_fit"] = {}
         out["spatial_oracle_fit"] = {}
+        ahead = spec_from_json(model.header["patch"]["spec"]).centre_ahead_m
+        out["spatial_oracle_location"] = (
+            f"the patch centre, {ahead:.3f} m from the start along the drag"
+            if all(t.tray_yaw is not None for t in tasks)
+            else "the scoop start (the database gives no tray-frame yaw)"
+        )
     policies: dict[str, list] = {"greedy": [], "model": []}
     if not missing:
         policies.update({name: [] for name in ORACLE_POLICIES})
@@ -590,7 +610,7 @@ def headroom(
             runs["material-oracle"] = TaskGP(
                 t, m, material_oracle_kernel(labels[i], xa, m_ls, sigma2), noise, scale
             )
-            x = spatial_inputs(t)
+            x = spatial_inputs(t, ahead)
             ls, os_, nz = fit_spatial_oracle(x, residuals[i])
             out["spatial_oracle_fit"][t.name] = {"lengthscales": ls.tolist(), "outputscale": os_, "noise": nz}
             k = rbf(torch.as_tensor(x), torch.as_tensor(ls), torch.tensor(os_)).numpy()
@@ -601,13 +621,23 @@ def headroom(
             if name.endswith("-oracle"):  # the same posterior, picked greedily on its mean
                 attempts, ranks = trial(predictor, t, gamma=0.0)
                 policies[f"{name} (mean)"].append({"terrain": t.name, "attempts": attempts, "ranks": ranks})
-    greedy_avg = float(np.mean([r["attempts"] for r in policies["greedy"]])) if deploy else float("nan")
+    greedy_att = np.array([r["attempts"] for r in policies["greedy"]], dtype=np.float64)
+    greedy_avg = float(np.mean(greedy_att)) if deploy else float("nan")
+    # bootstrap over terrains, the same resamples for every policy: (B, T) terrain indices
+    boot = np.random.default_rng(0).integers(0, len(deploy), size=(BOOTSTRAP_RESAMPLES, len(deploy)))
     for name, rows in policies.items():
         att = [r["attempts"] for r in rows]
+        interval = None
+        if att and greedy_avg > 0:
+            ratios = np.asarray(att, dtype=np.float64)[boot].mean(1) / np.maximum(
+                greedy_att[boot].mean(1), 1e-12
+            )
+            interval = [float(v) for v in np.percentile(ratios, [2.5, 97.5])]
         out["policies"][name] = {
             "avg_attempts": float(np.mean(att)) if att else None,
             "max_attempts": max(att) if att else None,
             "vs_greedy": float(np.mean(att)) / greedy_avg if att and greedy_avg > 0 else None,
+            "vs_greedy_interval": interval,
             "median_rank": {str(k): _median([r["ranks"][str(k)] for r in rows]) for k in RANK_SHOTS},
             "per_terrain": rows,
         }
@@ -699,15 +729,16 @@ def text_report(report: dict) -> str:
         "",
         f"Headroom: Table II attempts on {len(h['terrains'])} terrains (UCB gamma {GAMMA:g}; greedy on the deep mean; "
         "(mean): the oracle's posterior mean, gamma 0; deepest-first and random use no model)",
-        "  policy            avg   max  vs greedy  median rank of best B-reaching action after "
+        "  policy            avg   max  vs greedy [95 % over terrains]  median rank of best B-reaching action after "
         + "/".join(str(k) for k in RANK_SHOTS)
         + " scoops",
     ]
     for name, p in h["policies"].items():
         ranks = "/".join(_fmt(p["median_rank"][str(k)], ".0f") for k in RANK_SHOTS)
+        lo, hi = p.get("vs_greedy_interval") or (None, None)
         lines.append(
             f"  {name:16s} {_fmt(p['avg_attempts'], '5.1f')} {_fmt(p['max_attempts'], '5.0f')}  "
-            f"{_fmt(p['vs_greedy'], '9.2f')}  {ranks}"
+            f"{_fmt(p['vs_greedy'], '9.2f')} [{_fmt(lo)}, {_fmt(hi)}]  {ranks}"
         )
     for name in ("material_oracle_fit", "spatial_oracle_fit"):
         fits = list(h.get(name, {}).values())
@@ -717,6 +748,8 @@ def text_report(report: dict) -> str:
                 f"  {name.split('_')[0]} oracle: median share of the residual variance its kernel explains "
                 f"{share:.2f} over {len(fits)} terrains (fitted on each terrain's own scoops)"
             )
+    if "spatial_oracle_location" in h:
+        lines.append(f"  spatial oracle: where a scoop digs is {h['spatial_oracle_location']}")
     if "oracles_unavailable" in h:
         lines.append(f"  oracles left out: {h['oracles_unavailable']}")
     return "\n".join(lines) + "\n"

@@ -193,8 +193,8 @@ def synth_tasks(plans: list[TerrainPlan], n: int = 100, seed: int = 0, spec: Pat
                 s["scoop_depth"],
                 s["stiffness"],
                 s["volume"],
-                s["tray_xy"],
-                s["scoop_material"],
+                tray_xy=s["tray_xy"],
+                scoop_material=s["scoop_material"],
             )
         )
     return tasks

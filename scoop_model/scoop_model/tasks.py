@@ -20,9 +20,10 @@ class Task:
     depth: (N,) scoop depth (m); stiffness: (N,) uint8 0 soft / 1 hard;
     volume: (N,) scooped volume (m^3); materials: the terrain's materials.
     Optional per-scoop facts (our collection writes them; the published dataset lacks them):
-    tray_xy: (N, 2) scoop start in the tray frame (m); scoop_material: (N,) the material the
-    scoop met (what the bowl held most of, else the exposed material at the start), None
-    where unknown.
+    tray_xy: (N, 2) scoop start in the tray frame (m); tray_yaw: (N,) drag direction in the
+    tray frame (rad; the file's yaw where it is given in the tray frame, as ours is);
+    scoop_material: (N,) the material the scoop met (what the bowl held most of, else the
+    exposed material at the start), None where unknown.
     """
 
     terrain_id: int
@@ -33,12 +34,15 @@ class Task:
     stiffness: np.ndarray
     volume: np.ndarray
     tray_xy: np.ndarray | None = None
+    tray_yaw: np.ndarray | None = None
     scoop_material: tuple[str | None, ...] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.volume)
         if self.tray_xy is not None and np.shape(self.tray_xy) != (n, 2):
             raise ModelError(f"task {self.terrain_id}: tray_xy {np.shape(self.tray_xy)} must be ({n}, 2)")
+        if self.tray_yaw is not None and np.shape(self.tray_yaw) != (n,):
+            raise ModelError(f"task {self.terrain_id}: tray_yaw {np.shape(self.tray_yaw)} must be ({n},)")
         if self.scoop_material is not None and len(self.scoop_material) != n:
             raise ModelError(
                 f"task {self.terrain_id}: scoop_material has {len(self.scoop_material)} entries, not {n}"
@@ -67,8 +71,11 @@ class Task:
             self.depth[index],
             self.stiffness[index],
             self.volume[index],
-            None if self.tray_xy is None else self.tray_xy[index],
-            None if self.scoop_material is None else tuple(self.scoop_material[i] for i in index),
+            tray_xy=None if self.tray_xy is None else self.tray_xy[index],
+            tray_yaw=None if self.tray_yaw is None else self.tray_yaw[index],
+            scoop_material=None
+            if self.scoop_material is None
+            else tuple(self.scoop_material[i] for i in index),
         )
 
     @property

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import types
 
@@ -11,9 +12,11 @@ import pytest
 from scoop_model import diagnose, evaluate, synthetic, train
 from scoop_model.config import TrainConfig
 from scoop_model.dataset import file_metadata, load_tasks, spec_to_json, write_table
+from scoop_model.errors import ModelError
 from scoop_model.features import InputScaling
 from scoop_model.model_io import load_model, save_model
 from scoop_model.terrain_plans import TerrainPlan
+from scoop_perception.patches import PatchSpec
 
 # Traps for a mean trained on the training materials (synthetic.py): Cardboard Sheet looks like
 # Shredded Cardboard but gives nothing, Rock looks like Gravel but jams; both look better than
@@ -63,6 +66,22 @@ def test_optional_columns_round_trip_and_are_absent_from_the_published_schema(da
     assert all(t.tray_xy is None and t.scoop_material is None for t in bare)
     assert diagnose.oracle_facts_missing(bare) == ["scoop_material", "tray_x/tray_y"]
     assert diagnose.oracle_facts_missing(tasks) == []
+
+
+def test_the_spatial_oracle_places_a_scoop_at_its_patch_centre_when_the_yaw_is_known():
+    t = synthetic.synth_tasks(TEST_PLANS[:1], n=6, seed=3)[0]
+    yaw = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2, 0.25, 3.0])
+    with_yaw = dataclasses.replace(t, tray_yaw=yaw)
+    ahead = PatchSpec().centre_ahead_m
+    assert ahead == pytest.approx(24 * 0.9 / 460.0)  # 32 - 8 px of the reference camera, 0.047 m
+    got = diagnose.spatial_location(with_yaw, ahead)
+    np.testing.assert_allclose(
+        got - t.tray_xy, ahead * np.column_stack([np.cos(yaw), np.sin(yaw)]), atol=1e-12
+    )
+    np.testing.assert_array_equal(diagnose.spatial_location(t, ahead), t.tray_xy)  # no yaw: the start
+    np.testing.assert_array_equal(with_yaw.subset(np.array([4, 0])).tray_yaw, yaw[[4, 0]])
+    with pytest.raises(ModelError, match="tray_yaw"):
+        dataclasses.replace(t, tray_yaw=yaw[:3])
 
 
 def test_reference_gp_matches_the_closed_form_posterior():

@@ -87,6 +87,13 @@ class PatchSpec:
 
     channels = 4
 
+    @property
+    def centre_ahead_m(self) -> float:
+        """m on the tray floor from the start to the patch's centre along the drag direction
+        (``extent_px / 2 - back_px`` source px of the reference camera): where the patch, and the
+        first part of the sweep it covers, lie."""
+        return (self.extent_px / 2.0 - self.back_px) * REFERENCE_DISTANCE_M / REFERENCE_FX_PX
+
     def for_camera(self, fx: float, distance_m: float) -> PatchSpec:
         """This spec for a camera of focal length ``fx`` (px) at ``distance_m`` above the tray
         floor, so a patch covers the same tray area as at the reference camera
