@@ -14,7 +14,7 @@ Branch guard (``branch_guard``, on in the live simulator, sim_node): a J^T contr
 notion of the arm's IK branch, and the UR5e has no null space for a 6-D pose task. A target out
 of reach, or a hard push, carries the elbow through its stretched (q3 = 0) or folded (q3 = +-pi)
 posture or wrist 2 through sin q5 = 0, and the arm then settles on the target on another branch
-(measured: a target 0.6 m off along base y, or 400 N on the scoop for 0.2 s). A Cartesian
+(measured: a target 0.6 m off along tray +y, or 400 N on the scoop for 0.2 s). A Cartesian
 controller on the cell can never undo that, and the planner plans on one branch only. Within
 ``GUARD_ZONE`` of those singular angles the guard fades out the task torque that drives the
 joint further in, and adds a spring (``GUARD_STIFFNESS``) and an inward-only damper back out:
