@@ -32,11 +32,13 @@ process exits with code 2.
 
 A shutdown that takes longer than ``SLOW_SHUTDOWN_S`` after spinning ended prints one stderr
 line with the seconds of each phase (on_stop, executor, destroy_node, rclpy shutdown), so that a
-slow exit in a graph's log says where it went.
+slow exit in a graph's log says where it went; one still running ``HUNG_SHUTDOWN_DUMP_S`` after
+spinning ended also prints every thread's stack (``faulthandler``).
 """
 
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import threading
@@ -54,6 +56,9 @@ from scoop_node.errors import NodeError, ParameterError
 SPIN_PERIOD_S = 0.2  # spin_once timeout: how often the loop looks at rclpy.ok() and ``stop``
 DRAIN_PERIOD_S = 0.05
 SLOW_SHUTDOWN_S = 2.0  # s: a shutdown longer than this says on stderr where its time went
+# s after spinning ended: a shutdown still running prints every thread's stack (faulthandler),
+# before scoop_bringup's supervisor escalates to SIGKILL
+HUNG_SHUTDOWN_DUMP_S = 2.5
 EXECUTORS = ("multi", "single")
 
 
@@ -148,6 +153,9 @@ def run(
         if rclpy.ok():  # a real failure, not a publish racing the shutdown
             raise
     finally:
+        # a shutdown that hangs (CI: scoop_lifecycle ignored SIGINT and SIGTERM until SIGKILL)
+        # prints every thread's stack to stderr; cancelled once the process is about to return
+        faulthandler.dump_traceback_later(HUNG_SHUTDOWN_DUMP_S, exit=False)
         marks = [("", time.monotonic())]
         if on_stop is not None:
             on_stop(node)
@@ -160,3 +168,4 @@ def run(
         rclpy.try_shutdown()
         marks.append(("rclpy shutdown", time.monotonic()))
         _report_slow_shutdown(marks)
+        faulthandler.cancel_dump_traceback_later()
