@@ -624,7 +624,7 @@ def headroom(
     greedy_att = np.array([r["attempts"] for r in policies["greedy"]], dtype=np.float64)
     greedy_avg = float(np.mean(greedy_att)) if deploy else float("nan")
     # bootstrap over terrains, the same resamples for every policy: (B, T) terrain indices
-    boot = np.random.default_rng(0).integers(0, len(deploy), size=(BOOTSTRAP_RESAMPLES, len(deploy)))
+    boot = np.random.default_rng(0).integers(0, max(len(deploy), 1), size=(BOOTSTRAP_RESAMPLES, len(deploy)))
     for name, rows in policies.items():
         att = [r["attempts"] for r in rows]
         interval = None
