@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.srv import GetParameters
 
 from scoop_bringup.testing import activate, call, get_result, send_goal, wait_for_action, wait_for_service
@@ -297,14 +297,42 @@ def test_a_wrench_that_stops_mid_scoop_aborts_and_retracts(driver, ros_node) -> 
     assert log.reaches(z_low + 0.08) > z_low + 0.08  # retracted up from where it stopped
 
 
+class WrenchLog:
+    """Records when the fake controller's wrench messages arrive (monotonic s)."""
+
+    def __init__(self, node) -> None:
+        self.stamps: list[float] = []
+        self.sub = node.create_subscription(
+            WrenchStamped,
+            "/force_torque_sensor_broadcaster/wrench",
+            lambda _m: self.stamps.append(time.monotonic()),
+            50,
+        )
+
+    def last_after_it_stops(self, quiet: float = 0.8, timeout: float = 30.0) -> float:
+        """The last wrench's arrival, once none came for ``quiet`` s after one did."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            time.sleep(0.05)
+            if self.stamps and time.monotonic() - self.stamps[-1] > quiet:
+                return self.stamps[-1]
+        raise TimeoutError(f"the fake controller's wrench did not stop within {timeout} s")
+
+
 @pytest.mark.parametrize("controller", [{"wrench_for": 1.0}], indirect=True)
-def test_a_retraction_with_nothing_to_follow_it_is_given_up(driver, controller) -> None:
+def test_a_retraction_with_nothing_to_follow_it_is_given_up(driver, controller, ros_node) -> None:
     """The wrench stops, then the whole controller: the lost wrench aborts and retracts, and the
     retraction ends once current_pose is state_timeout old, saying so (it waited out the dead
     controller's parameter service, controller_timeout 3 s, then streamed 0.1 m to nobody)."""
     _, client, _ = driver
+    wrenches = WrenchLog(ros_node)
     handle = _send(client, _goal(_dip(0.08, 8.0), ScoopAction.STIFFNESS_SOFT))
-    time.sleep(1.5)  # the wrench stopped 1 s after the first target; the pose goes on
+    # The wrench stops 1 s after the first target; the pose goes on. The controller dies 1 s
+    # after the last wrench, so the wrench ages past state_timeout 1 s before the pose does,
+    # however late a loaded machine delivered the first target (CI: a fixed 1.5 s after the
+    # goal was once too early, and the pose aged out first).
+    last_wrench = wrenches.last_after_it_stops()
+    time.sleep(max(0.0, last_wrench + 1.0 - time.monotonic()))
     controller.terminate()
     t_silent = time.monotonic()
     res = get_result(handle, 60)

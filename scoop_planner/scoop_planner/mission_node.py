@@ -665,7 +665,7 @@ class MissionNode(Node):
             if policy_spec(goal.policy).uses_model
             else ""
         )
-        self.ports.should_cancel = lambda: goal_handle.is_cancel_requested or self.ports.stop.is_set()
+        self.ports.should_cancel = lambda: goal_handle.is_cancel_requested or self.ports.shutting_down()
         mission = Mission(
             goal,
             grid,
@@ -674,7 +674,7 @@ class MissionNode(Node):
             previous=previous,
             previous_patches=patches,
             feedback=feedback,
-            should_cancel=lambda: goal_handle.is_cancel_requested or self.ports.stop.is_set(),
+            should_cancel=lambda: goal_handle.is_cancel_requested or self.ports.shutting_down(),
             max_plan_tries=int(self.get_parameter("max_plan_tries").value),
             max_screen_tries=int(self.get_parameter("max_screen_tries").value),
             batch_planning=bool(self.get_parameter("screen_plans").value),
@@ -690,8 +690,15 @@ class MissionNode(Node):
         try:
             result = mission.run()
         except Exception as err:
-            log.error(f"mission {mission_id} stopped by an internal error: {err!r}")
-            result = MissionResult(MissionCode.EXECUTION_FAILED, f"internal error: {err!r}", mission.attempts)
+            if self.ports.shutting_down():  # an rcl call after a signal shut the context down
+                result = MissionResult(
+                    MissionCode.CANCELED, f"the mission node is shutting down ({err!r})", mission.attempts
+                )
+            else:
+                log.error(f"mission {mission_id} stopped by an internal error: {err!r}")
+                result = MissionResult(
+                    MissionCode.EXECUTION_FAILED, f"internal error: {err!r}", mission.attempts
+                )
         finally:
             self._recorder = None
             try:

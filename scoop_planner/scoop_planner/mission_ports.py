@@ -228,6 +228,12 @@ class RosPorts:
         for c in (self._measure, self._calibrate):
             self.node.destroy_client(c)
 
+    def shutting_down(self) -> bool:
+        """Whether the node is shutting down: ``stop`` is set (the node's on_stop), or its
+        context is already shut down (rclpy's SIGINT handler does that before spinning ends, so
+        a mission thread's next rcl call raises RCLError "context is invalid")."""
+        return self.stop.is_set() or not self.node.context.ok()
+
     def _on_joints(self, msg: JointState) -> None:
         if self._joints_watch is not None:
             self._joints_watch.tick()
@@ -241,9 +247,17 @@ class RosPorts:
         future.add_done_callback(lambda _f: done.set())
         end = time.monotonic() + timeout
         while not done.wait(min(0.1, max(0.0, end - time.monotonic()))):
-            if self.stop.is_set():
+            if self.shutting_down():
                 raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
-            if gone is not None and (why := gone()):
+            try:
+                why = gone() if gone is not None else ""
+            except Exception as err:  # the graph query of a context shut down meanwhile
+                if self.shutting_down():
+                    raise StageError(
+                        MissionCode.CANCELED, f"the mission node is shutting down ({type(err).__name__})"
+                    ) from None
+                raise
+            if why:
                 raise _ServerGone(why)
             if time.monotonic() >= end:
                 return False
@@ -351,7 +365,7 @@ class RosPorts:
             )
             if res.error_code != CaptureObservation.Response.TIMEOUT or time.monotonic() >= end:
                 break
-            if self.stop.is_set():
+            if self.shutting_down():
                 raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
         if res.error_code != CaptureObservation.Response.SUCCESS:
             raise StageError(
@@ -800,9 +814,9 @@ class ViewMove:
         except StageError as err:
             self.error = err
         except Exception as err:  # never a silent thread: the mission reports it at finish()
-            self.error = StageError(
-                MissionCode.EXECUTION_FAILED, f"{self._what}: {type(err).__name__}: {err}"
-            )
+            # An rcl call after a signal shut the context down fails; that is no failed move.
+            code = MissionCode.CANCELED if self._ports.shutting_down() else MissionCode.EXECUTION_FAILED
+            self.error = StageError(code, f"{self._what}: {type(err).__name__}: {err}")
         finally:
             self.ended = time.monotonic()
             self._done.set()
@@ -820,7 +834,7 @@ class ViewMove:
 
     def _wait(self, until: Callable[[], bool]) -> None:
         while not self._done.wait(VIEW_POLL_S):
-            if self._ports.stop.is_set():
+            if self._ports.shutting_down():
                 raise StageError(MissionCode.CANCELED, "the mission node is shutting down")
             if until():
                 return

@@ -113,6 +113,7 @@ class _RespawningServer:
         self.requests: list[object] = []
         self.removed = 0
         self.endpoints = {b"old"}
+        self.shut_down = False  # the node's context (rclpy's SIGINT handler shuts it down)
 
     def wait_for_service(self, timeout_sec=None) -> bool:
         return True
@@ -151,6 +152,7 @@ def _ports(server: _RespawningServer):
             else []
         ),
         get_logger=lambda: SimpleNamespace(warn=lambda msg: None),
+        context=SimpleNamespace(ok=lambda: not server.shut_down),
     )
     return ports
 
@@ -261,3 +263,50 @@ def test_a_free_move_is_planned_again_from_where_the_busy_driver_left_the_arm():
     sent.clear()
     ports._run_trajectory_once = run([busy, done])
     assert ports._run_trajectory("scoop", 1).ok and sent == ["scoop", "scoop"]
+
+
+def test_an_rcl_call_failing_after_a_signal_shut_the_context_down_cancels_the_stage():
+    """CI of 786c238: Ctrl-C during the move to the observing pose. rclpy's SIGINT handler shut
+    the mission node's context down before on_stop set ``stop``; the move thread's next graph
+    query raised RCLError "context is invalid", and the record ended EXECUTION_FAILED instead of
+    CANCELED. A wait, and the move thread, now end CANCELED whenever the context is down."""
+    from rclpy.task import Future
+
+    from scoop_planner.mission_ports import ViewMove
+
+    server = _RespawningServer()
+    ports = _ports(server)
+
+    def query_after_shutdown(topic, no_mangle=False):
+        server.shut_down = True
+        raise RuntimeError("Failed to get information by topic: the node's context is invalid")
+
+    ports.node.get_publishers_info_by_topic = query_after_shutdown
+    with pytest.raises(StageError) as err:
+        ports._wait(Future(), 5.0, lambda: ports._reply_endpoints(server.srv_name) and "")
+    assert err.value.code == MissionCode.CANCELED and "shutting down" in str(err.value)
+    # The same error with the context up is no shutdown: it is raised as it is.
+    server.shut_down = False
+    ports.node.get_publishers_info_by_topic = lambda topic, no_mangle=False: 1 / 0
+    with pytest.raises(ZeroDivisionError):
+        ports._wait(Future(), 5.0, lambda: ports._reply_endpoints(server.srv_name) and "")
+
+    def move_thread(shut_down: bool) -> StageError | None:
+        def run_trajectory(*args, **kwargs):
+            server.shut_down = shut_down
+            raise RuntimeError("Failed to get information by topic: the node's context is invalid")
+
+        move = object.__new__(ViewMove)
+        move._ports, move._what, move._done, move.ended = (
+            ports,
+            "move to the observing pose",
+            threading.Event(),
+            None,
+        )
+        move.error = None
+        ports._run_trajectory = run_trajectory
+        move._run("trajectory")
+        return move.error
+
+    assert move_thread(shut_down=True).code == MissionCode.CANCELED
+    assert move_thread(shut_down=False).code == MissionCode.EXECUTION_FAILED
