@@ -235,6 +235,10 @@ def _hostile_parameters(ros_node, tally: Tally) -> list[str]:
     return nodes
 
 
+# The fuzzing alone took 419 s in the CI run of dba7bd6 (2,034 requests beside another graph test
+# on 2 cores), and the mission after it (calibration, the move, a 9.2 s scoop the loaded
+# simulator ran in 78 s) was still going when the default 600 s per-test limit ended it.
+@pytest.mark.timeout(1200)
 def test_hostile_inputs_kill_no_node_and_the_graph_then_completes_a_mission(graph, ros_node, tmp_path):
     nodes, base_dir = sim_mission_nodes(tmp_path / "records")
     g = graph.start(nodes, base_dir=base_dir)
