@@ -1,6 +1,8 @@
 """How each policy of the committed Table III runs spends its attempts: how often its first
 scoop already reaches B, how often it scoops again at the start it just dug (or within 4.5 cm
-of it), and the median volume per attempt over B. Reads the closed-loop JSONs only.
+of it), and the median volume per attempt over B; then how often a scoop reaches B first, later
+on fresh ground, and later on ground the trial dug (a start within 4.5 cm of any earlier one).
+Reads the closed-loop JSONs only.
 
     python scoop_experiments/results/closed_loop_repeats_probe.py scoop_experiments/results/closed_loop*.json
 """
@@ -31,6 +33,25 @@ def summary(trials: list[dict], policy: str) -> str:
     )
 
 
+def hits(trials: list[dict], policy: str) -> str:
+    """One line: per group (first scoop, later on fresh ground, later on dug ground), the share
+    of ``policy``'s scoops that reach B, their count and their median volume / B."""
+    groups: dict[str, list[tuple[float, bool]]] = {"first": [], "later, fresh": [], "later, dug": []}
+    for t in trials:
+        if t["policy"] != policy:
+            continue
+        for i, s in enumerate(t["scoops"]):
+            dug = any(np.hypot(s["x"] - p["x"], s["y"] - p["y"]) <= NEAR_M for p in t["scoops"][:i])
+            key = "first" if i == 0 else ("later, dug" if dug else "later, fresh")
+            groups[key].append((s["volume"] / t["threshold"], s["volume"] >= t["threshold"]))
+    cells = [
+        f"{name} {100 * np.mean([h for _, h in g]):.0f} % of {len(g)} (median {np.median([v for v, _ in g]):.2f} B)"
+        for name, g in groups.items()
+        if g
+    ]
+    return f"{'':11s} reach B: " + " | ".join(cells)
+
+
 def main(paths: list[str]) -> None:
     for path in paths:
         with open(path) as f:
@@ -38,6 +59,7 @@ def main(paths: list[str]) -> None:
         print(f"{path} (plan seed {result['protocol']['plan_seed']})")
         for policy in result["protocol"]["policies"]:
             print("  " + summary(result["trials"], policy))
+            print("  " + hits(result["trials"], policy))
 
 
 if __name__ == "__main__":
