@@ -46,6 +46,22 @@ def spatial(a: torch.Tensor, b: torch.Tensor, s2: float, ls: float) -> torch.Ten
     return s2 * torch.exp(-0.5 * ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1) / ls**2)
 
 
+def posterior(module, f_q, a_q, f_s, a_s, y_s, p_q, p_s, s2: float, ls: float, index_q=None):
+    """The deep GP's predictive mean and variance (normalised target, float64) with the term
+    added to its kernel: ``DeepGP.predict``'s algebra on the summed kernel. p_q: (N, 2), or (P, 2)
+    with ``index_q``; p_s: (S, 2), S >= 1."""
+    m_q = module.mean(f_q, a_q, index_q).to(torch.float64)
+    z_q, z_s = module.latent(f_q, a_q, index_q), module.latent(f_s, a_s)
+    r_s = y_s.to(torch.float64) - module.mean(f_s, a_s).to(torch.float64)
+    p_q = p_q if index_q is None else p_q[index_q]
+    chol = torch.linalg.cholesky(module.gp.train_covariance(z_s) + spatial(p_s, p_s, s2, ls))
+    k_qs = module.gp.kernel(z_q, z_s) + spatial(p_q, p_s, s2, ls)
+    alpha = torch.cholesky_solve(r_s[:, None], chol)[:, 0]
+    v = torch.linalg.solve_triangular(chol, k_qs.T, upper=False)
+    var = (module.gp.outputscale + s2 - (v * v).sum(0)).clamp_min(1e-12)
+    return m_q + k_qs @ alpha, var + module.gp.noise
+
+
 def fit(db: str) -> None:
     from scoop_model.dataset import load_tasks, spec_from_json
     from scoop_model.diagnose import spatial_location
@@ -114,20 +130,9 @@ def table2(db: str, s2: float, ls: float) -> None:
             q, s = torch.as_tensor(q), torch.as_tensor(s)
             if self.s2 <= 0 or len(s) == 0:
                 return model.predict(self.f[q], depth_q, stiff_q, self.f[s], depth_s, stiff_s, volume_s)
+            y_s = torch.as_tensor(m.scaling.to_target(volume_s))
             a_q, a_s = model.actions(depth_q, stiff_q), model.actions(depth_s, stiff_s)
-            z_q, z_s = m.latent(self.f[q], a_q), m.latent(self.f[s], a_s)
-            r = torch.as_tensor(m.scaling.to_target(volume_s)).to(torch.float64) - m.mean(self.f[s], a_s).to(
-                torch.float64
-            )
-            chol = torch.linalg.cholesky(
-                m.gp.train_covariance(z_s) + spatial(self.p[s], self.p[s], self.s2, ls)
-            )
-            k_qs = m.gp.kernel(z_q, z_s) + spatial(self.p[q], self.p[s], self.s2, ls)
-            v = torch.linalg.solve_triangular(chol, k_qs.T, upper=False)
-            mean = (
-                m.mean(self.f[q], a_q).to(torch.float64) + k_qs @ torch.cholesky_solve(r[:, None], chol)[:, 0]
-            )
-            var = (m.gp.outputscale + self.s2 - (v * v).sum(0)).clamp_min(1e-12) + m.gp.noise
+            mean, var = posterior(m, self.f[q], a_q, self.f[s], a_s, y_s, self.p[q], self.p[s], self.s2, ls)
             return m.scaling.from_target(mean.numpy(), var.numpy())
 
     tasks = [t for t in load_tasks(db, spec) if not deployment_excluded(t)]
@@ -165,18 +170,9 @@ def closed_loop(out: str, s2: float, ls: float, args: list[str]) -> int:
     def predict_with_spatial_term(self, features_q, actions_q, features_s, actions_s, y_s, index_q=None):
         if s2 <= 0 or "query" not in ctx or features_s.shape[0] == 0:
             return predict(self, features_q, actions_q, features_s, actions_s, y_s, index_q)
-        m_q = self.mean(features_q, actions_q, index_q).to(torch.float64)
-        z_q, z_s = self.latent(features_q, actions_q, index_q), self.latent(features_s, actions_s)
-        r_s = y_s.to(torch.float64) - self.mean(features_s, actions_s).to(torch.float64)
         p_q = torch.as_tensor(ctx["query"], dtype=torch.float64)
-        p_q = p_q if index_q is None else p_q[index_q]
         p_s = torch.as_tensor(ctx["support"], dtype=torch.float64)
-        chol = torch.linalg.cholesky(self.gp.train_covariance(z_s) + spatial(p_s, p_s, s2, ls))
-        k_qs = self.gp.kernel(z_q, z_s) + spatial(p_q, p_s, s2, ls)
-        alpha = torch.cholesky_solve(r_s[:, None], chol)[:, 0]
-        v = torch.linalg.solve_triangular(chol, k_qs.T, upper=False)
-        var = (self.gp.outputscale + s2 - (v * v).sum(0)).clamp_min(1e-12)
-        return m_q + k_qs @ alpha, var + self.gp.noise
+        return posterior(self, features_q, actions_q, features_s, actions_s, y_s, p_q, p_s, s2, ls, index_q)
 
     sim_ports.SimPorts.score = score_with_locations
     sim_ports.SimPorts.execute = execute_and_keep_location

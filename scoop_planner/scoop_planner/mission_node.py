@@ -665,7 +665,11 @@ class MissionNode(Node):
             if policy_spec(goal.policy).uses_model
             else ""
         )
-        self.ports.should_cancel = lambda: goal_handle.is_cancel_requested or self.ports.shutting_down()
+
+        def cancelled() -> bool:
+            return goal_handle.is_cancel_requested or self.ports.shutting_down()
+
+        self.ports.should_cancel = cancelled
         mission = Mission(
             goal,
             grid,
@@ -674,7 +678,7 @@ class MissionNode(Node):
             previous=previous,
             previous_patches=patches,
             feedback=feedback,
-            should_cancel=lambda: goal_handle.is_cancel_requested or self.ports.shutting_down(),
+            should_cancel=cancelled,
             max_plan_tries=int(self.get_parameter("max_plan_tries").value),
             max_screen_tries=int(self.get_parameter("max_screen_tries").value),
             batch_planning=bool(self.get_parameter("screen_plans").value),
