@@ -180,13 +180,25 @@ def closed_loop(out: str, s2: float, ls: float, args: list[str]) -> int:
     return cl.main(["--policies", "codega-ucb", "--workers", "1", "--out", out, *args])
 
 
+def _term(s2: str, ls: str) -> tuple[float, float]:
+    """S2 >= 0 and LS > 0 from the command line; SystemExit(2) with the usage otherwise."""
+    try:
+        term = float(s2), float(ls)
+    except ValueError:
+        term = (-1.0, -1.0)
+    if not (np.isfinite(term).all() and term[0] >= 0.0 and term[1] > 0.0):
+        print(f"S2 {s2!r} and LS {ls!r}: give numbers, S2 >= 0 and LS > 0 (m)\n{__doc__}", file=sys.stderr)
+        sys.exit(2)
+    return term
+
+
 if __name__ == "__main__":
     if len(sys.argv) >= 3 and sys.argv[1] == "fit":
         fit(sys.argv[2])
     elif len(sys.argv) == 5 and sys.argv[1] == "table2":
-        table2(sys.argv[2], float(sys.argv[3]), float(sys.argv[4]))
+        table2(sys.argv[2], *_term(sys.argv[3], sys.argv[4]))
     elif len(sys.argv) >= 5 and sys.argv[1] == "closed-loop":
-        sys.exit(closed_loop(sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), sys.argv[5:]))
+        sys.exit(closed_loop(sys.argv[2], *_term(sys.argv[3], sys.argv[4]), sys.argv[5:]))
     else:
         print(__doc__)
         sys.exit(2)
